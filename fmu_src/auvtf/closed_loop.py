@@ -1,0 +1,86 @@
+"""In-process closed-loop simulation of the plant and a controller (no FMI).
+
+This is the reference the FMU co-simulation must reproduce: it performs the same master
+algorithm as the runner (fmi-contract.md, "The runner"), calling the same core code the FMUs
+wrap, and records the same columns under the same names (``plant.*``, ``controller.*``,
+``runner.*``).
+
+Row k of the result holds the values at t_k = k h: the plant's outputs at t_k, the controller's
+outputs of its step at t_k, and the runner's signals held over [t_k, t_k + h]. The last row is
+t = stop_time (the controller steps there too, the plant does not).
+"""
+
+from __future__ import annotations
+
+from dataclasses import fields
+from typing import Any, Callable, Dict, List, Mapping, Optional
+
+from . import plant as plant_model
+from .plant import PlantParams, Remus100Attitude, initial_state
+from .registry import controller_spec
+from .scenario import Scenario
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+RUNNER_SIGNALS = ("theta_d", "psi_d", "tau_y_applied", "tau_z_applied", "tau_d_x", "tau_d_y", "tau_d_z")
+
+
+def make_params(params_type: type, overrides: Optional[Mapping[str, Any]] = None) -> Any:
+    """A parameter dataclass with named overrides; unknown names are an error naming them."""
+    overrides = dict(overrides or {})
+    names = {f.name for f in fields(params_type)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for {params_type.__name__}")
+    params = params_type(**overrides)
+    params.validate()
+    return params
+
+
+def column_names(controller: str = "proposed") -> List[str]:
+    spec = controller_spec(controller)
+    return (["time"] + [f"plant.{s.name}" for s in plant_model.OUTPUTS]
+            + [f"controller.{s.name}" for s in spec.model.outputs_signals]
+            + [f"runner.{n}" for n in RUNNER_SIGNALS])
+
+
+def simulate(scenario: Scenario, controller: str = "proposed",
+             controller_params: Optional[Mapping[str, Any]] = None,
+             plant_params: Optional[Mapping[str, Any]] = None,
+             algorithm: str = "gauss-seidel",
+             progress: Optional[Callable[[int, int], None]] = None) -> Dict[str, List[float]]:
+    """Run ``scenario`` in process; returns the result columns (see ``column_names``)."""
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    spec = controller_spec(controller)
+    pparams = make_params(PlantParams, plant_params)
+    ctrl = spec.model(make_params(spec.params, controller_params))
+    phi, theta, psi = scenario.initial_euler
+    plant = Remus100Attitude(pparams, initial_state(phi, theta, psi, scenario.initial_omega,
+                                                    roll_mode=pparams.roll_mode))
+    rows: List[tuple] = []
+    h = scenario.step
+    n = scenario.steps
+    applied_prev = (0.0, 0.0)
+    command_prev = ctrl.tau_cmd
+    jacobi = algorithm == "jacobi"
+    for k in range(n + 1):
+        t = scenario.time(k)
+        y = plant.outputs()
+        theta_d, psi_d = scenario.setpoint(t)
+        if jacobi:
+            # Every model steps on the outputs of the previous communication point.
+            applied = scenario.saturate(command_prev)
+            command_prev = ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev)
+        else:
+            applied = scenario.saturate(ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev))
+        dist = scenario.disturbance(t)
+        rows.append((t,) + y.values() + ctrl.output_values()
+                    + (theta_d, psi_d, applied[0], applied[1], dist[0], dist[1], dist[2]))
+        if k < n:
+            plant.step(h, applied, dist)
+        applied_prev = applied
+        if progress is not None:
+            progress(k + 1, n + 1)
+    names = column_names(controller)
+    return {name: [row[i] for row in rows] for i, name in enumerate(names)}

@@ -1,0 +1,231 @@
+"""REMUS100 attitude plant of the paper (model-and-control.md section 2, "paper" model).
+
+State: attitude as a unit quaternion (the double cover of SO(3): no Euler angles, theta = 90 deg
+is an ordinary point), body rates omega = (p, q, r) and NED position. Surge speed is held at u0;
+only pitch and yaw torques are actuated. Roll is either ``locked`` (p = 0, the paper's
+vertical-plane simulation) or ``free`` (roll obeys its own moment row).
+
+Integration: classic RK4 on (quaternion, rates, position) with the quaternion renormalized after
+every internal step. The prototype measured this at 3e-8 rad (0.01 s), 6e-8 rad (0.02 s), 2e-6 rad
+(0.05 s) against DOP853; see ``PlantParams.max_internal_step`` for the chosen default.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Tuple
+
+from . import so3
+from .signals import Signal, check_finite, check_range, param
+from .so3 import Mat3, Quat, Vec3
+
+ROLL_MODES = ("locked", "free")
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Physical and numerical parameters of the REMUS100 attitude plant.
+
+    Inertias include added mass: ``Jx = Ixx - K_pdot``, ``Jy = Jz = Iyy - M_qdot``.
+    Moment coefficients follow Prestero's REMUS model as printed in the paper's appendix.
+    """
+
+    Jx: float = param(0.177 + 0.0704, "kg.m2", "roll inertia including added mass (Ixx - K_pdot)")
+    Jy: float = param(3.45 + 4.88, "kg.m2", "pitch inertia including added mass (Iyy - M_qdot)")
+    Jz: float = param(3.45 + 4.88, "kg.m2", "yaw inertia including added mass (Izz - N_rdot)")
+    u0: float = param(1.5, "m/s", "surge speed, held constant")
+    zgW: float = param(3.0, "N.m", "restoring moment coefficient z_g W (z_g = 0.01 m, W = 300 N)")
+    K_pp: float = param(-0.13, "N.m.s2", "roll quadratic damping K_p|p|")
+    M_qq: float = param(-188.0, "N.m.s2", "pitch quadratic damping M_q|q|")
+    N_rr: float = param(-94.0, "N.m.s2", "yaw quadratic damping N_r|r|")
+    M_uq: float = param(-2.0, "N.s", "pitch linear damping per unit surge speed M_uq")
+    N_ur: float = param(-2.0, "N.s", "yaw linear damping per unit surge speed N_ur")
+    rigid_coriolis: float = param(3.3, "kg.m2", "rigid-body p-r / p-q coupling (Izz - Ixx)")
+    M_rp: float = param(4.86, "kg.m2", "added-mass p-r / p-q coupling M_rp")
+    roll_mode: str = param("locked", "", "roll degree of freedom: 'locked' (p = 0, paper) or 'free'")
+    max_internal_step: float = param(0.02, "s", "largest RK4 sub-step inside one communication step")
+
+    def validate(self) -> None:
+        """Raise ValueError naming the first parameter that makes the model meaningless."""
+        check_finite(self)
+        for name in ("Jx", "Jy", "Jz", "max_internal_step"):
+            check_range(name, getattr(self, name), 0.0)
+        if self.roll_mode not in ROLL_MODES:
+            raise ValueError(f"invalid parameter roll_mode = {self.roll_mode!r}: must be one of {ROLL_MODES}")
+
+
+def hydro_moments(params: PlantParams, omega: Vec3, gravity_body: Vec3) -> Vec3:
+    """Moments (N m) on the body without control and disturbance torques.
+
+    Coriolis coupling, linear and quadratic damping and the restoring moment
+    ``M_g = zgW (e3 x R^T e3)``, with ``gravity_body = R^T e3 = (R31, R32, R33)``. This is the
+    plant's nominal model, also used by the model-based comparison controller.
+    """
+    p, q, r = omega
+    gx, gy, _ = gravity_body
+    c = params.rigid_coriolis + params.M_rp
+    u0 = params.u0
+    return (
+        params.K_pp * p * abs(p) - params.zgW * gy,
+        c * p * r + params.M_qq * q * abs(q) + params.M_uq * u0 * q + params.zgW * gx,
+        -c * p * q + params.N_rr * r * abs(r) + params.N_ur * u0 * r,
+    )
+
+
+@dataclass
+class PlantState:
+    """Attitude (unit quaternion, q0 >= 0 not enforced internally), body rates and NED position."""
+
+    quat: Quat = (1.0, 0.0, 0.0, 0.0)
+    omega: Vec3 = (0.0, 0.0, 0.0)
+    position: Vec3 = (0.0, 0.0, 0.0)
+
+    @property
+    def rotation(self) -> Mat3:
+        return so3.matrix_from_quat(self.quat)
+
+
+def initial_state(phi: float = 0.0, theta: float = 0.0, psi: float = 0.0,
+                  omega: Vec3 = (0.0, 0.0, 0.0), position: Vec3 = (0.0, 0.0, 0.0),
+                  roll_mode: str = "locked") -> PlantState:
+    """A plant state from Z-Y-X Euler angles (a setpoint-style description of the start)."""
+    q = so3.quat_from_matrix(so3.from_euler_zyx(phi, theta, psi))
+    w = (0.0 if roll_mode == "locked" else omega[0], omega[1], omega[2])
+    return PlantState(q, w, position)
+
+
+def derivative(params: PlantParams, state: Tuple[float, ...], tau: Vec3) -> Tuple[float, ...]:
+    """Time derivative of the 10-vector (q0..q3, p, q, r, x, y, z) with total body torque tau.
+
+    ``tau`` is control plus disturbance (roll, pitch, yaw). With roll locked, p stays 0.
+    """
+    q0, q1, q2, q3, p, q, r = state[:7]
+    # Third row of R (gravity direction in body axes) and first column (forward axis in NED).
+    gx = 2.0 * (q1 * q3 - q0 * q2)
+    gy = 2.0 * (q2 * q3 + q0 * q1)
+    mx, my, mz = hydro_moments(params, (p, q, r), (gx, gy, 0.0))
+    if params.roll_mode == "locked":
+        dp = 0.0
+    else:
+        dp = (mx + tau[0]) / params.Jx
+    dq = (my + tau[1]) / params.Jy
+    dr = (mz + tau[2]) / params.Jz
+    u0 = params.u0
+    return (
+        0.5 * (-q1 * p - q2 * q - q3 * r),
+        0.5 * (q0 * p + q2 * r - q3 * q),
+        0.5 * (q0 * q - q1 * r + q3 * p),
+        0.5 * (q0 * r + q1 * q - q2 * p),
+        dp, dq, dr,
+        u0 * (1.0 - 2.0 * (q2 * q2 + q3 * q3)),
+        u0 * 2.0 * (q1 * q2 + q0 * q3),
+        u0 * 2.0 * (q1 * q3 - q0 * q2),
+    )
+
+
+def rk4_step(params: PlantParams, y: Tuple[float, ...], tau: Vec3, h: float) -> Tuple[float, ...]:
+    """One classic Runge-Kutta 4 step of ``derivative``, quaternion renormalized afterwards."""
+    k1 = derivative(params, y, tau)
+    k2 = derivative(params, tuple(a + 0.5 * h * b for a, b in zip(y, k1)), tau)
+    k3 = derivative(params, tuple(a + 0.5 * h * b for a, b in zip(y, k2)), tau)
+    k4 = derivative(params, tuple(a + h * b for a, b in zip(y, k3)), tau)
+    h6 = h / 6.0
+    out = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+    n = 1.0 / math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3])
+    out[0] *= n
+    out[1] *= n
+    out[2] *= n
+    out[3] *= n
+    return tuple(out)
+
+
+class Remus100Attitude:
+    """The plant as a stepping model: hold the torques over [t, t + h] and integrate.
+
+    >>> plant = Remus100Attitude(PlantParams(), initial_state())
+    >>> plant.step(0.1, tau_control=(1.0, 0.0), tau_disturbance=(0.0, 0.0, 0.0))
+    """
+
+    def __init__(self, params: PlantParams, state: PlantState) -> None:
+        params.validate()
+        self.params = params
+        if params.roll_mode == "locked":
+            state = replace(state, omega=(0.0, state.omega[1], state.omega[2]))
+        self._y: Tuple[float, ...] = tuple(state.quat) + tuple(state.omega) + tuple(state.position)
+
+    @property
+    def state(self) -> PlantState:
+        y = self._y
+        return PlantState(y[0:4], y[4:7], y[7:10])  # type: ignore[arg-type]
+
+    @state.setter
+    def state(self, value: PlantState) -> None:
+        self._y = tuple(value.quat) + tuple(value.omega) + tuple(value.position)
+
+    def internal_steps(self, h: float) -> int:
+        """Number of equal RK4 sub-steps used for a communication step h."""
+        return max(1, math.ceil(h / self.params.max_internal_step - 1e-9))
+
+    def step(self, h: float, tau_control: Tuple[float, float], tau_disturbance: Vec3) -> None:
+        """Advance by h with control (pitch, yaw) and disturbance (roll, pitch, yaw) torques held."""
+        tau = (tau_disturbance[0], tau_control[0] + tau_disturbance[1], tau_control[1] + tau_disturbance[2])
+        n = self.internal_steps(h)
+        dt = h / n
+        y = self._y
+        params = self.params
+        for _ in range(n):
+            y = rk4_step(params, y, tau, dt)
+        self._y = y
+
+    def outputs(self) -> "PlantOutputs":
+        """The measured signals of the contract (rotation, quaternion with q0 >= 0, rates, ...)."""
+        y = self._y
+        quat = y[0:4] if y[0] >= 0.0 else (-y[0], -y[1], -y[2], -y[3])
+        rot = so3.matrix_from_quat(quat)
+        return PlantOutputs(rot, quat, y[4:7], so3.euler_zyx(rot), y[7:10], self.params.u0)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class PlantOutputs:
+    """One sample of the plant's measured signals."""
+
+    rotation: Mat3
+    quat: Quat
+    omega: Vec3
+    euler: Vec3
+    position: Vec3
+    u: float
+
+    def values(self) -> Tuple[float, ...]:
+        """The values of ``OUTPUTS``, in order."""
+        r = self.rotation
+        return r[0] + r[1] + r[2] + self.quat + self.omega + self.euler + self.position + (self.u,)
+
+
+INPUTS: Tuple[Signal, ...] = (
+    Signal("tau_y", "N.m", "applied pitch control torque, held over the step"),
+    Signal("tau_z", "N.m", "applied yaw control torque, held over the step"),
+    Signal("tau_d_x", "N.m", "disturbance torque about body x (roll), held over the step"),
+    Signal("tau_d_y", "N.m", "disturbance torque about body y (pitch), held over the step"),
+    Signal("tau_d_z", "N.m", "disturbance torque about body z (yaw), held over the step"),
+)
+
+OUTPUTS: Tuple[Signal, ...] = tuple(
+    Signal(f"R{i}{j}", "1", f"body-to-NED rotation matrix, row {i} column {j}") for i in (1, 2, 3) for j in (1, 2, 3)
+) + (
+    Signal("q0", "1", "attitude unit quaternion, scalar part (q0 >= 0)"),
+    Signal("q1", "1", "attitude unit quaternion, x part"),
+    Signal("q2", "1", "attitude unit quaternion, y part"),
+    Signal("q3", "1", "attitude unit quaternion, z part"),
+    Signal("omega_x", "rad/s", "body roll rate p"),
+    Signal("omega_y", "rad/s", "body pitch rate q"),
+    Signal("omega_z", "rad/s", "body yaw rate r"),
+    Signal("phi", "rad", "roll, Z-Y-X Euler angle (display only; 0 at gimbal lock)"),
+    Signal("theta", "rad", "pitch, Z-Y-X Euler angle (display only)"),
+    Signal("psi", "rad", "yaw, Z-Y-X Euler angle (display only; carries the heading at gimbal lock)"),
+    Signal("x", "m", "position north (NED)"),
+    Signal("y", "m", "position east (NED)"),
+    Signal("z", "m", "position down (NED)"),
+    Signal("u", "m/s", "surge speed"),
+)

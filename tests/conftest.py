@@ -1,0 +1,9 @@
+"""Test configuration: make the repository's packages importable without installation."""
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+for p in (ROOT / "fmu_src", ROOT):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))

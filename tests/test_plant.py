@@ -1,0 +1,148 @@
+"""REMUS100 attitude plant: geometry, conservation laws, convergence order, independent reference."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from auvtf import so3
+from auvtf.plant import (PlantParams, PlantState, Remus100Attitude, derivative, hydro_moments,
+                         initial_state)
+
+H = 0.1   # communication step
+
+
+def pitch_through_vertical(k):
+    """Open-loop torques that take the pitch through 90 deg and back (piecewise constant)."""
+    t = k * H
+    return (12.0 * math.cos(0.02 * t) + 1.0, 2.0 * math.sin(0.05 * t)), (0.05, 0.2 * math.sin(0.06 * t), 0.1)
+
+
+def conservative(**kw):
+    """No damping, no restoring moment: the torque-free rigid body (roll free)."""
+    return PlantParams(K_pp=0.0, M_qq=0.0, N_rr=0.0, M_uq=0.0, N_ur=0.0, zgW=0.0, roll_mode="free", **kw)
+
+
+def test_rotation_stays_orthonormal_over_10k_steps():
+    plant = Remus100Attitude(PlantParams(), initial_state())
+    for k in range(10_000):
+        plant.step(H, *pitch_through_vertical(k))
+    out = plant.outputs()
+    assert so3.orthonormality_error(out.rotation) < 1e-12
+    assert abs(sum(c * c for c in out.quat) - 1.0) < 1e-14
+
+
+def test_passes_theta_90_without_nan_or_jumps():
+    plant = Remus100Attitude(PlantParams(), initial_state())
+    prev = plant.outputs()
+    max_pitch = 0.0
+    for k in range(600):
+        plant.step(H, (15.0, 0.0), (0.0, 0.0, 0.0))
+        out = plant.outputs()
+        values = out.values()
+        assert all(math.isfinite(v) for v in values)
+        # Angle between consecutive attitudes is bounded by the rate: no jump in R.
+        step_angle = so3.angle_of(so3.matmul_tn(prev.rotation, out.rotation))
+        assert step_angle <= 1.05 * H * max(abs(w) for w in prev.omega + out.omega) + 1e-12
+        # Pitch of the body x axis above the horizontal, continuous through 90 deg and beyond.
+        fwd = out.rotation[0][0], out.rotation[1][0], out.rotation[2][0]
+        elevation = math.atan2(-fwd[2], fwd[0])
+        max_pitch = max(max_pitch, elevation)
+        prev = out
+    assert max_pitch > math.radians(120.0)
+
+
+@pytest.mark.parametrize("omega0", [(0.3, 0.2, -0.1), (0.0, 0.25, 0.15)])
+def test_energy_and_momentum_conserved_without_damping_gravity_inputs(omega0):
+    params = conservative()
+    plant = Remus100Attitude(params, PlantState((1.0, 0.0, 0.0, 0.0), omega0, (0.0, 0.0, 0.0)))
+    j = np.array([params.Jx, params.Jy, params.Jz])
+
+    def invariants():
+        w = np.array(plant.state.omega)
+        return 0.5 * w @ (j * w), np.linalg.norm(j * w)
+
+    e0, m0 = invariants()
+    for _ in range(1000):   # 100 s
+        plant.step(H, (0.0, 0.0), (0.0, 0.0, 0.0))
+    e1, m1 = invariants()
+    assert abs(e1 - e0) / e0 < 1e-8
+    assert abs(m1 - m0) / m0 < 1e-8
+
+
+def final_rotation(params, t_end, omega0=(0.0, 0.1, 0.05)):
+    plant = Remus100Attitude(params, PlantState((1.0, 0.0, 0.0, 0.0), omega0, (0.0, 0.0, 0.0)))
+    for _ in range(int(round(t_end / H))):
+        plant.step(H, (2.0, 1.0), (0.0, 0.0, 0.0))
+    return plant.state.rotation
+
+
+def test_integrator_has_fourth_order_convergence():
+    """Rates keep their sign here: q|q| damping has a kink at zero rate, where RK4 drops to order 3."""
+    steps = [0.1, 0.05, 0.025, 0.0125]
+    ref = final_rotation(PlantParams(max_internal_step=0.001), 20.0)
+    errors = [so3.angle_of(so3.matmul_tn(ref, final_rotation(PlantParams(max_internal_step=h), 20.0)))
+              for h in steps]
+    orders = [math.log2(a / b) for a, b in zip(errors, errors[1:])]
+    assert all(3.6 < p < 4.4 for p in orders), (errors, orders)
+
+
+def dop853_reference(params, steps):
+    y = np.array([1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
+    out = []
+    for k in range(steps):
+        (ty, tz), (dx, dy, dz) = pitch_through_vertical(k)
+        tau = (dx, ty + dy, tz + dz)
+        sol = solve_ivp(lambda t, s: derivative(params, tuple(s), tau), (0.0, H), y,
+                        method="DOP853", rtol=1e-10, atol=1e-12)
+        y = sol.y[:, -1]
+        out.append(y.copy())
+    return out
+
+
+@pytest.mark.parametrize("roll_mode,internal_step", [("locked", None), ("free", 0.005)])
+def test_matches_dop853_within_1e_6_rad_over_100_s(roll_mode, internal_step):
+    kw = {"roll_mode": roll_mode}
+    if internal_step:
+        kw["max_internal_step"] = internal_step   # free roll is faster: the documented finer step
+    params = PlantParams(**kw)
+    ref = dop853_reference(params, 1000)
+    plant = Remus100Attitude(params, initial_state(roll_mode=roll_mode))
+    worst = 0.0
+    pitch_max = 0.0
+    for k, y in enumerate(ref):
+        plant.step(H, *pitch_through_vertical(k))
+        r_ref = so3.matrix_from_quat(tuple(y[:4] / np.linalg.norm(y[:4])))
+        worst = max(worst, so3.angle_of(so3.matmul_tn(r_ref, plant.state.rotation)))
+        pitch_max = max(pitch_max, math.atan2(-r_ref[2][0], r_ref[0][0]))
+    assert pitch_max > math.radians(90.0)
+    assert worst < 1e-6, worst
+
+
+def test_restoring_moment_sign_and_nominal_model():
+    params = PlantParams()
+    # Nose up by theta: the restoring pitch moment pushes it back down.
+    r = so3.from_euler_zyx(0.0, 0.3, 0.0)
+    m = hydro_moments(params, (0.0, 0.0, 0.0), r[2])
+    assert m[1] == pytest.approx(-params.zgW * math.sin(0.3))
+    assert m[0] == 0.0 and m[2] == 0.0
+    # Damping opposes the rate.
+    m = hydro_moments(params, (0.0, 0.2, -0.1), (0.0, 0.0, 1.0))
+    assert m[1] < 0 < m[2]
+
+
+def test_locked_roll_keeps_p_zero():
+    plant = Remus100Attitude(PlantParams(), PlantState((1.0, 0, 0, 0), (0.5, 0.0, 0.0), (0, 0, 0)))
+    for k in range(100):
+        plant.step(H, (3.0, -2.0), (1.0, 0.2, 0.1))
+    assert plant.state.omega[0] == 0.0
+
+
+def test_invalid_parameters_are_named():
+    with pytest.raises(ValueError, match="Jy"):
+        Remus100Attitude(PlantParams(Jy=0.0), initial_state())
+    with pytest.raises(ValueError, match="roll_mode"):
+        Remus100Attitude(PlantParams(roll_mode="spinning"), initial_state())
+    with pytest.raises(ValueError, match="u0"):
+        Remus100Attitude(PlantParams(u0=math.nan), initial_state())
