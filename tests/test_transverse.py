@@ -89,7 +89,7 @@ def integrate_kinematic_loop(eps, k1, roll_rate, t_end, dt, error_of=rho_signal)
 
     def rhs(rv, alpha):
         r = so3.exp(rv)
-        u, _ = kin.control(r, alpha, roll_rate, gain, error_of)
+        u, _, _ = kin.control(r, alpha, roll_rate, gain, error_of)
         # d/dt of the rotation vector of R_e with R_e_dot = R_e S(w): J_r^-1 w
         w = (roll_rate, u[0], u[1])
         return so3.matvec(so3.right_jacobian_inv(rv), w), u[2]

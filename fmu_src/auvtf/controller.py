@@ -78,6 +78,7 @@ class SampledAttitudeController(ABC):
         self.alpha = alpha0
         self.alpha_dot = 0.0
         self.rho: Vec3 = (0.0, 0.0, 0.0)
+        self.jac: Mat3 = so3.IDENTITY          # E of the current sample
         self.err: Vec3 = (0.0, 0.0, 0.0)
         self.omega_c: Vec2 = (0.0, 0.0)
         self.omega_c_dot: Vec2 = (0.0, 0.0)
@@ -108,7 +109,7 @@ class SampledAttitudeController(ABC):
             self._r_d = so3.desired_attitude(theta_d, psi_d)
         r_e = so3.matmul_tn(self._r_d, rotation)
         p, q, r = omega
-        u, self.rho = self.kinematics.control(r_e, self.alpha, p, self._gain, self._error_of, self.rho)
+        u, self.rho, self.jac = self.kinematics.control(r_e, self.alpha, p, self._gain, self._error_of, self.rho)
         omega_c = (u[0], u[1])
         self.alpha_dot = u[2]
         if h > 0.0:
@@ -134,7 +135,7 @@ class SampledAttitudeController(ABC):
         alpha = self.alpha + dt * self.alpha_dot
         rho = self.rho
         for _ in range(n - 1):
-            u, rho = self.kinematics.control(self._r_e_prev, alpha, self._roll_rate_prev, self._gain,
+            u, rho, _ = self.kinematics.control(self._r_e_prev, alpha, self._roll_rate_prev, self._gain,
                                              self._error_of, rho)
             alpha += dt * u[2]
         self.alpha = alpha

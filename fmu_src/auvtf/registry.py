@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Dict
 
+from .comparison import (Comparison1Params, Comparison2Params, ObserverAuxController,
+                         QuatTransverseController)
 from .controller import SampledAttitudeController
 from .proposed import ProposedParams, TransverseFuzzyController
 
@@ -23,6 +25,10 @@ class ControllerSpec:
 CONTROLLERS: Dict[str, ControllerSpec] = {
     "proposed": ControllerSpec("proposed", "TransverseFuzzyController", TransverseFuzzyController,
                                ProposedParams, "the paper's transverse-function + IT2-FLS controller"),
+    "comparison1": ControllerSpec("comparison1", "QuatTransverseController", QuatTransverseController,
+                                  Comparison1Params, "Comparison 1 (reconstructed): quaternion error, exact nominal model"),
+    "comparison2": ControllerSpec("comparison2", "ObserverAuxController", ObserverAuxController,
+                                  Comparison2Params, "Comparison 2 (reconstructed): disturbance observer + Chen-Ge auxiliary system"),
 }
 
 

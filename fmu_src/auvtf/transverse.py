@@ -77,13 +77,14 @@ class TransverseKinematics:
         return (g[0][0] * roll_rate, g[1][0] * roll_rate, g[2][0] * roll_rate)
 
     def control(self, r_e: Mat3, alpha: float, roll_rate: float, gain: Vec3,
-                error_of: ErrorSignal, rho_prev: Optional[Vec3] = None) -> Tuple[Vec3, Vec3]:
-        """(u, rho) with u = E^-1 (-diag(gain) error_of(rho) - mu) = [omega_y_c, omega_z_c, alpha_dot]."""
+                error_of: ErrorSignal, rho_prev: Optional[Vec3] = None) -> Tuple[Vec3, Vec3, Mat3]:
+        """(u, rho, E) with u = E^-1 (-diag(gain) error_of(rho) - mu) = [omega_y_c, omega_z_c, alpha_dot]."""
         rho, g = self.error(r_e, alpha, rho_prev)
         e = error_of(rho)
         mu = self.drift(g, roll_rate)
         rhs = (-gain[0] * e[0] - mu[0], -gain[1] * e[1] - mu[1], -gain[2] * e[2] - mu[2])
-        return so3.solve3(self.jacobian(g, alpha), rhs), rho
+        jac = self.jacobian(g, alpha)
+        return so3.solve3(jac, rhs), rho, jac
 
 
 def rho_signal(rho: Vec3) -> Vec3:
