@@ -90,6 +90,8 @@ class QuatTransverseController(SampledAttitudeController):
         Signal("n_z", "N.m", "nominal model yaw moment n(R, omega) cancelled by the law"),
     )
 
+    state_fields = SampledAttitudeController.state_fields + ("v_r", "n")
+
     def __init__(self, params: Comparison1Params = Comparison1Params(),
                  nominal: PlantParams = PlantParams()) -> None:
         params.validate()
@@ -161,6 +163,8 @@ class ObserverAuxController(SampledAttitudeController):
         Signal("chi_y", "1", "saturation auxiliary state chi, pitch"),
         Signal("chi_z", "1", "saturation auxiliary state chi, yaw"),
     )
+
+    state_fields = SampledAttitudeController.state_fields + ("v_r", "s", "d_hat", "chi", "_rates_prev", "_first")
 
     def __init__(self, params: Comparison2Params = Comparison2Params()) -> None:
         params.validate()

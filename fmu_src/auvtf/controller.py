@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
-from typing import Optional, Tuple
+from typing import Any, Dict, Mapping, Optional, Tuple
 
 from . import so3
 from .signals import Signal, Vec2, check_range
@@ -66,6 +66,10 @@ class SampledAttitudeController(ABC):
     """Base class: kinematic loop, alpha integration, feedforward derivative, timing."""
 
     outputs_signals: Tuple[Signal, ...] = COMMON_OUTPUTS
+    #: Attributes that, with the parameters, determine the future (for snapshot/restore).
+    state_fields: Tuple[str, ...] = (
+        "alpha", "alpha_dot", "rho", "jac", "err", "omega_c", "omega_c_dot", "tau_cmd", "e_w",
+        "t_prev", "_r_e_prev", "_roll_rate_prev", "_setpoint", "_r_d")
 
     def __init__(self, *, eps: float, alpha_d: float, alpha0: float, kinematic_gain: Vec3,
                  error_of: ErrorSignal, substeps: int, rate_filter_time: float) -> None:
@@ -129,6 +133,18 @@ class SampledAttitudeController(ABC):
         self.t_prev = t
         return self.tau_cmd
 
+    def snapshot(self) -> Dict[str, Any]:
+        """Everything that determines the future besides the parameters (plain data)."""
+        return {name: getattr(self, name) for name in self.state_fields}
+
+    def restore(self, state: Mapping[str, Any]) -> None:
+        """Undo to a ``snapshot`` (lists, as from JSON, become tuples again)."""
+        missing = set(self.state_fields) - set(state)
+        if missing:
+            raise ValueError(f"controller state lacks {', '.join(sorted(missing))}")
+        for name in self.state_fields:
+            setattr(self, name, _as_tuples(state[name]))
+
     def _advance_alpha(self, h: float) -> None:
         n = self._substeps
         dt = h / n
@@ -157,3 +173,10 @@ class SampledAttitudeController(ABC):
 
     def _diagnostics(self) -> Tuple[float, ...]:
         return ()
+
+
+def _as_tuples(value: Any) -> Any:
+    """Nested lists to nested tuples (the controllers' vectors and matrices are tuples)."""
+    if isinstance(value, list):
+        return tuple(_as_tuples(v) for v in value)
+    return value

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Tuple
+from typing import Sequence, Tuple
 
 from . import so3
 from .signals import Signal, check_finite, check_range, param
@@ -95,12 +95,12 @@ def initial_state(phi: float = 0.0, theta: float = 0.0, psi: float = 0.0,
     return PlantState(q, w, position)
 
 
-def derivative(params: PlantParams, state: Tuple[float, ...], tau: Vec3) -> Tuple[float, ...]:
+def derivative(params: PlantParams, state: Sequence[float], tau: Vec3) -> Tuple[float, ...]:
     """Time derivative of the 10-vector (q0..q3, p, q, r, x, y, z) with total body torque tau.
 
     ``tau`` is control plus disturbance (roll, pitch, yaw). With roll locked, p stays 0.
     """
-    q0, q1, q2, q3, p, q, r = state[:7]
+    q0, q1, q2, q3, p, q, r = state[0], state[1], state[2], state[3], state[4], state[5], state[6]
     # Third row of R (gravity direction in body axes) and first column (forward axis in NED).
     gx = 2.0 * (q1 * q3 - q0 * q2)
     gy = 2.0 * (q2 * q3 + q0 * q1)
@@ -125,13 +125,17 @@ def derivative(params: PlantParams, state: Tuple[float, ...], tau: Vec3) -> Tupl
 
 
 def rk4_step(params: PlantParams, y: Tuple[float, ...], tau: Vec3, h: float) -> Tuple[float, ...]:
-    """One classic Runge-Kutta 4 step of ``derivative``, quaternion renormalized afterwards."""
+    """One classic Runge-Kutta 4 step of ``derivative``, quaternion renormalized afterwards.
+
+    Written with list arithmetic instead of generator expressions: this is the plant's hot loop.
+    """
+    hh = 0.5 * h
     k1 = derivative(params, y, tau)
-    k2 = derivative(params, tuple(a + 0.5 * h * b for a, b in zip(y, k1)), tau)
-    k3 = derivative(params, tuple(a + 0.5 * h * b for a, b in zip(y, k2)), tau)
-    k4 = derivative(params, tuple(a + h * b for a, b in zip(y, k3)), tau)
+    k2 = derivative(params, [a + hh * b for a, b in zip(y, k1)], tau)
+    k3 = derivative(params, [a + hh * b for a, b in zip(y, k2)], tau)
+    k4 = derivative(params, [a + h * b for a, b in zip(y, k3)], tau)
     h6 = h / 6.0
-    out = [a + h6 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
+    out = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
     n = 1.0 / math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3])
     out[0] *= n
     out[1] *= n

@@ -103,6 +103,8 @@ class TransverseFuzzyController(SampledAttitudeController):
     ) + tuple(Signal(f"fls_weight_y_{i + 1}", "1", f"IT2-FLS weight Theta[{i + 1}, pitch]") for i in range(FLS_RULES)) \
       + tuple(Signal(f"fls_weight_z_{i + 1}", "1", f"IT2-FLS weight Theta[{i + 1}, yaw]") for i in range(FLS_RULES))
 
+    state_fields = SampledAttitudeController.state_fields + ("theta_y", "theta_z", "lam", "x", "xi", "d_hat")
+
     def __init__(self, params: ProposedParams = ProposedParams()) -> None:
         params.validate()
         super().__init__(eps=params.eps, alpha_d=params.alpha_d, alpha0=params.alpha0,

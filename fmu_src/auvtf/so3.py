@@ -288,3 +288,11 @@ def euler_zyx(r: Mat3) -> Vec3:
 def desired_attitude(theta_d: float, psi_d: float) -> Mat3:
     """R_d = Rz(psi_d) Ry(theta_d): the setpoint attitude (no roll is commanded)."""
     return matmul(rot_z(psi_d), rot_y(theta_d))
+
+
+def checked_rotation(m: Mat3, tol: float = 1e-6) -> Mat3:
+    """m itself if it is a rotation to within tol (|m^T m - I|, det > 0); else ValueError."""
+    err = orthonormality_error(m)
+    if not (err <= tol and det3(m) > 0.0):
+        raise ValueError(f"input R is not a rotation matrix: |R^T R - I| = {err:.3g}, det = {det3(m):.3g}")
+    return m

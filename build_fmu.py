@@ -1,0 +1,276 @@
+"""Build the project's FMI 2.0 co-simulation FMUs with pythonfmu, reproducibly and incrementally.
+
+    python build_fmu.py [--out DIR] [--force]
+
+Every FMU listed in :data:`FMUS` is rebuilt only when the digest of what goes into it (script,
+shared packages without caches, pythonfmu's files, build options, this file) differs from the
+stamp stored inside the existing FMU (``resources/build_stamp.json``).  Each build runs pythonfmu
+in a fresh interpreter on a clean staged copy of the sources, so no stale module from this process
+and no ``__pycache__``/editor file can end up in the FMU.  The GUID is uuid5 of the digest and the
+archive is repacked with sorted entries and fixed timestamps, so identical sources give a
+byte-identical FMU.  The .fmu is written atomically (temp file + os.replace).
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.util
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, Mapping, Optional, Sequence
+
+ROOT = Path(__file__).resolve().parent
+SRC = ROOT / "fmu_src"
+DEFAULT_OUT = ROOT / "build" / "fmu"
+#: Packages every FMU embeds (uniquely named: FMUs share the host's module cache).
+DEFAULT_PACKAGES: tuple[Path, ...] = (SRC / "auvtf", SRC / "auvtf_fmi")
+#: CoSimulation capabilities passed to pythonfmu (FmuBase implements FMU state end to end).
+DEFAULT_OPTIONS: Mapping[str, bool] = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+STAMP_NAME = "resources/build_stamp.json"
+#: Environment variable read by auvtf_fmi.base.FmuBase.to_xml (kept in sync by name only).
+SOURCE_DIGEST_ENV = "AUVTF_FMI_SOURCE_DIGEST"
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+_SKIP_DIRS = {"__pycache__"}
+_SKIP_SUFFIXES = (".pyc", ".pyo", "~", ".swp")
+
+_CHILD = """
+import json, sys
+from pythonfmu import FmuBuilder
+a = json.loads(sys.argv[1])
+FmuBuilder.build_FMU(a["script"], dest=a["dest"], project_files=a["packages"], **a["options"])
+"""
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """One FMU: its script (class name == file stem) and the packages it embeds."""
+
+    script: Path
+    packages: tuple[Path, ...] = DEFAULT_PACKAGES
+    options: Mapping[str, bool] = field(default_factory=lambda: dict(DEFAULT_OPTIONS))
+
+    @property
+    def name(self) -> str:
+        """FMU name (= script stem = model identifier)."""
+        return self.script.stem
+
+
+#: The FMUs of the project; add QuatTransverseController.py, ObserverAuxController.py here.
+FMUS: tuple[FmuSpec, ...] = (
+    FmuSpec(SRC / "AuvPlant.py"),
+    FmuSpec(SRC / "TransverseFuzzyController.py"),
+    FmuSpec(SRC / "QuatTransverseController.py"),
+    FmuSpec(SRC / "ObserverAuxController.py"),
+)
+
+
+class BuildError(Exception):
+    """A build that cannot proceed; status 2 = bad input (missing file), 1 = build failure."""
+
+    def __init__(self, message: str, status: int = 1):
+        super().__init__(message)
+        self.status = status
+
+
+def _rel(p: Path) -> str:
+    """p relative to the repository (or as given) for messages."""
+    try:
+        return p.resolve().relative_to(ROOT).as_posix()
+    except ValueError:
+        return str(p)
+
+
+def _wanted(name: str) -> bool:
+    """Whether a file belongs into an FMU (no caches, dotfiles, editor backups)."""
+    return not name.startswith(".") and not name.endswith(_SKIP_SUFFIXES)
+
+
+def package_files(pkg: Path) -> dict[str, Path]:
+    """Files of a package directory keyed by their path inside the FMU's resources."""
+    out: dict[str, Path] = {}
+    for dirpath, dirnames, filenames in os.walk(pkg):
+        dirnames[:] = sorted(d for d in dirnames if d not in _SKIP_DIRS and not d.startswith("."))
+        for name in sorted(filenames):
+            if _wanted(name):
+                path = Path(dirpath, name)
+                out[f"{pkg.name}/{path.relative_to(pkg).as_posix()}"] = path
+    return out
+
+
+def _pythonfmu_dir() -> Path:
+    """The installed pythonfmu package, which the build interpreter copies into each FMU.
+
+    Located through the distribution metadata, not ``import``: once a host process has loaded a
+    pythonfmu FMU, ``sys.modules["pythonfmu"]`` is that FMU's embedded copy (without binaries).
+    """
+    import importlib.metadata as md
+    try:
+        path = Path(md.distribution("pythonfmu").locate_file("pythonfmu"))
+    except md.PackageNotFoundError:
+        spec = importlib.util.find_spec("pythonfmu")
+        path = Path(spec.origin).parent if spec is not None and spec.origin else Path()
+    if not (path / "resources" / "binaries").is_dir():
+        raise BuildError("pythonfmu (with its binaries) is not installed in this interpreter", 2)
+    return path
+
+
+def source_digest(files: Mapping[str, Path], options: Mapping[str, bool], name: str) -> str:
+    """SHA-256 over everything that determines the FMU's content."""
+    pfmu = _pythonfmu_dir()
+    items = dict(files)
+    items.update({f"pythonfmu/{p.name}": p for p in pfmu.glob("*.py")})
+    items.update({f"binaries/{p.relative_to(pfmu / 'resources' / 'binaries').as_posix()}": p
+                  for p in (pfmu / "resources" / "binaries").rglob("*") if p.is_file()})
+    items["build_fmu.py"] = Path(__file__)
+    h = hashlib.sha256()
+    h.update(json.dumps({"name": name, "options": dict(sorted(options.items()))}).encode())
+    for rel in sorted(items):
+        data = items[rel].read_bytes()
+        h.update(len(rel).to_bytes(8, "little") + rel.encode() + len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()
+
+
+def read_stamp(fmu: Path) -> Optional[dict]:
+    """The build stamp stored in an FMU, or None if absent or unreadable."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return json.loads(zf.read(STAMP_NAME))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def _check_inputs(script: Path, packages: Sequence[Path]) -> None:
+    """Raise BuildError (status 2) for a missing or misnamed source."""
+    if not script.is_file():
+        raise BuildError(f"{_rel(script)}: no such FMU script", 2)
+    if script.suffix != ".py" or not script.stem.isidentifier():
+        raise BuildError(f"{_rel(script)}: an FMU script must be an importable .py file", 2)
+    for pkg in packages:
+        if not (pkg / "__init__.py").is_file():
+            raise BuildError(f"{_rel(pkg)}: no such package (needed by {script.name})", 2)
+        if pkg.name in (script.stem, "pythonfmu"):
+            raise BuildError(f"{_rel(pkg)}: package name clashes with {pkg.name}", 2)
+
+
+def _run_pythonfmu(script: Path, packages: Sequence[Path], options: Mapping[str, bool],
+                   digest: str, out: Path) -> None:
+    """Run pythonfmu's builder in a fresh interpreter (no module cache, no bytecode files)."""
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", **{SOURCE_DIGEST_ENV: digest})
+    args = {"script": str(script), "dest": str(out), "packages": [str(p) for p in packages],
+            "options": dict(options)}
+    proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(args)], cwd=out, env=env,
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        raise BuildError(f"{script.name}: pythonfmu failed: {lines[-1] if lines else proc.returncode}")
+
+
+def _repack(built: Path, dest: Path, stamp: dict) -> None:
+    """Write built (+ stamp) to dest atomically with sorted entries and fixed timestamps."""
+    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")
+    try:
+        with zipfile.ZipFile(built) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+            entries = {i.filename: src.read(i) for i in src.infolist() if not i.is_dir()}
+            bad = [n for n in entries if "__pycache__" in n.split("/") or n.endswith(_SKIP_SUFFIXES)]
+            if bad:
+                raise BuildError(f"{dest.name}: unexpected files in the FMU: {bad}")
+            entries[STAMP_NAME] = json.dumps(stamp, indent=1, sort_keys=True).encode()
+            for name in sorted(entries):
+                info = zipfile.ZipInfo(name, _ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
+                zf.writestr(info, entries[name])
+        os.replace(tmp, dest)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def _model_guid(fmu: Path) -> str:
+    """The guid attribute of an FMU's modelDescription.xml."""
+    import xml.etree.ElementTree as ET
+    with zipfile.ZipFile(fmu) as zf:
+        return ET.fromstring(zf.read("modelDescription.xml")).get("guid", "")
+
+
+def build_fmu(script: Path | str, out_dir: Path | str = DEFAULT_OUT,
+              packages: Iterable[Path | str] = DEFAULT_PACKAGES, force: bool = False,
+              options: Optional[Mapping[str, bool]] = None,
+              log: Optional[Callable[[str], None]] = print) -> tuple[Path, bool]:
+    """Build one FMU into out_dir/<stem>.fmu unless its stamp is current; returns (path, built)."""
+    script = Path(script).resolve()
+    packages = [Path(p).resolve() for p in packages]
+    options = dict(DEFAULT_OPTIONS if options is None else options)
+    _check_inputs(script, packages)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dest = out_dir / f"{script.stem}.fmu"
+    with tempfile.TemporaryDirectory(prefix="auvtf_fmu_") as tmpd:
+        stage = Path(tmpd, "src")
+        stage.mkdir()
+        staged_script = stage / script.name
+        shutil.copyfile(script, staged_script)
+        files = {script.name: staged_script}
+        for pkg in packages:
+            for rel, path in package_files(pkg).items():
+                target = stage / rel
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copyfile(path, target)
+                files[rel] = target
+        digest = source_digest(files, options, script.stem)
+        stamp = read_stamp(dest) if dest.is_file() else None
+        if not force and stamp is not None and stamp.get("digest") == digest:
+            if log:
+                log(f"up to date  {_rel(dest)}")
+            return dest, False
+        built_dir = Path(tmpd, "out")
+        built_dir.mkdir()
+        _run_pythonfmu(staged_script, [stage / p.name for p in packages], options, digest, built_dir)
+        built = built_dir / f"{script.stem}.fmu"
+        if not built.is_file():
+            made = ", ".join(p.name for p in built_dir.glob("*.fmu")) or "nothing"
+            raise BuildError(f"{script.name}: expected {built.name} but pythonfmu produced {made} "
+                             "(the model class must be named like the script)")
+        new_stamp = {"digest": digest, "guid": _model_guid(built), "script": script.name,
+                     "files": sorted(files)}
+        _repack(built, dest, new_stamp)
+    if log:
+        log(f"built       {_rel(dest)}  guid {new_stamp['guid']}")
+    return dest, True
+
+
+def build_all(out_dir: Path | str = DEFAULT_OUT, force: bool = False,
+              specs: Optional[Sequence[FmuSpec]] = None,
+              log: Optional[Callable[[str], None]] = print) -> list[Path]:
+    """Build every FMU of the table (all sources are checked before anything is built)."""
+    specs = FMUS if specs is None else specs
+    missing = [_rel(s.script) for s in specs if not s.script.is_file()]
+    if missing:
+        raise BuildError("missing FMU script(s): " + ", ".join(missing), 2)
+    for s in specs:
+        _check_inputs(s.script, s.packages)
+    return [build_fmu(s.script, out_dir, s.packages, force, s.options, log)[0] for s in specs]
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Command line entry point; returns the exit status."""
+    ap = argparse.ArgumentParser(description="Build the project's FMUs (only what changed).")
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory")
+    ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    a = ap.parse_args(argv)
+    try:
+        build_all(a.out, a.force)
+    except BuildError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.status
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,876 @@
+"""FMI 2.0 glue for pythonfmu 0.7.0: a declarative, fast, fail-soft co-simulation slave.
+
+Declaring an FMU
+----------------
+Subclass :class:`FmuBase` in a uniquely named script (class name == script stem) and list the
+variables in ``VARIABLES``::
+
+    from auvtf_fmi import FmuBase, Input, Output, Parameter, InvalidParameter
+
+    class AuvPlant(FmuBase):
+        description = "REMUS100 attitude plant"
+        VARIABLES = (
+            Input("tau_y", "N.m", "applied pitch control torque"),
+            Output("omega_y", "rad/s", "pitch rate", initial="calculated"),
+            Parameter("u0", "m/s", "surge speed", 1.5, gt=0.0),
+            Parameter("roll_mode", None, "roll mode", "locked", choices=("locked", "free")),
+        )
+
+        def on_create(self):                   # private state; runs on instantiate AND fmi2Reset
+            self.omega = [0.0, 0.0, 0.0]
+
+        def on_initialize(self):               # parameters are set and range-checked here
+            p = self.params()                  # {name: value}
+            if p["u0"] > 3.0:
+                raise InvalidParameter("u0", p["u0"], "must be <= 3")
+            self.set_outputs([...])            # optional: initial outputs (initial="calculated")
+
+        def on_step(self, t, h):               # inputs are finite here
+            tau_y, = self.inputs()             # Real inputs, declaration order
+            ...
+            return [omega_y]                   # ALL Real outputs, declaration order
+
+        def get_private_state(self):           # for fmi2Get/SetFMUstate and serialization
+            return {"omega": self.omega}       # plain floats/ints/str/lists/dicts (numpy ok)
+
+        def set_private_state(self, state):
+            self.omega = state["omega"]
+
+* Type follows the start value (float/int -> Real, bool -> Boolean, str -> String) unless
+  ``type="Integer"`` is given.  Real variables need a unit from :data:`UNITS`; others take None.
+* Parameter checks: ``gt/ge/lt/le`` bounds, ``choices``, ``check(value) -> reason | None``;
+  Real parameters must be finite.  ``range_text`` replaces the generated bound text in messages,
+  e.g. ``Parameter("eps", "rad", "...", 0.05, gt=0, lt=2*pi, range_text="(0, 2*pi)")`` rejects
+  0 with ``invalid parameter eps = 0: must be in (0, 2*pi)``.  Cross-parameter checks raise
+  :class:`InvalidParameter` in ``on_initialize``.  A failed check is sticky: every later doStep
+  logs the same message and returns fmi2Discard (until fmi2Reset).
+* ``tunable=True`` parameters may change between steps; they are re-checked before the next step
+  and ``on_parameters_changed()`` is called.
+* Hot path helpers: ``self.inputs()`` (list slice), return a list from ``on_step``.  Cold helpers:
+  ``self.value(name)``, ``self.set_value(name, x)``, ``self.params()``, ``self.outputs()``,
+  ``self.VR[name]`` (value reference == index into ``self.values``).
+* Logging: ``self.log_error/log_warning/log_info(msg)``; '%' is escaped because pythonfmu passes the
+  message to the FMI logger as a printf format (an unescaped "%s" crashes fmpy's logger proxy).
+  Messages only reach the host if it instantiates with loggingOn=True.
+
+Guarantees: no Python exception ever escapes to the pythonfmu wrapper (which would return
+fmi2Fatal and kill the instance); non-finite inputs are rejected before ``on_step`` with
+``input NAME = VALUE is not finite``; outputs are committed only if all are finite, so they never
+become NaN; any hook exception is logged as one error line and the step returns fmi2Discard.
+A rejected step keeps the previous Real outputs, but not private state the hook already changed
+(compute into locals, assign at the end of ``on_step``) nor non-Real outputs set by ``set_value``.
+Illegal sets (outputs, fixed parameters after initialization, unknown value references) are
+ignored, logged, and make the next doStep fail once.  Outputs declare no direct feedthrough
+(``dependencies=""``): they change only in doStep.
+
+Value references: Real inputs, Real outputs, Real parameters, then other types, each group in
+declaration order; ``modelDescription.xml`` lists variables in value-reference order.
+
+Measured cost per call (CPython 3.11, pythonfmu 0.7.0, fmpy 0.3.32, this machine; best of 7 x 4000
+calls; ``tests/test_fmi_glue.py::test_benchmark_get_set`` prints them), 16 Real inputs, 12 Real
+outputs, versus a plain pythonfmu model of the same shape (``tests/fixtures/GluePlainFmu.py``)::
+
+                                      pythonfmu default    FmuBase
+    fmpy getReal(12 outputs)              6.4 - 6.8 us      4.8 - 5.1 us
+    fmpy setReal(16 inputs)               8.4 - 8.9 us      5.9 - 6.2 us
+    raw fmi2GetReal (prebuilt ctypes)     3.5 - 3.8 us      2.0 - 2.2 us
+    raw fmi2SetReal (prebuilt ctypes)     5.2 - 5.6 us      2.4 - 2.6 us
+    Python method alone, get / set        1.7 / 2.6 us      0.48 / 0.50 us
+    doStep, base overhead only              -               0.7 us (+ on_step)
+
+The rest of the raw cost (~2 us) is pythonfmu's C++ (list building, method lookup, log drain) and
+ctypes; fmpy's getReal/setReal add ~3 us of array conversion on top, so a host should call
+``fmi2GetReal``/``fmi2SetReal`` with preallocated arrays.  Measured: 8000 x (setReal + doStep +
+getReal) on the dummy: 0.13 - 0.16 s through fmpy's convenience calls, 0.08 s through
+``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` with preallocated arrays.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+import sys
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, ClassVar, Iterable, Mapping, Optional, Sequence
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu._version import __version__ as PYTHONFMU_VERSION
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.fmi2slave import FMI2_MODEL_OPTIONS, Fmi2Slave
+from pythonfmu.logmsg import LogMsg
+
+__all__ = [
+    "UNITS",
+    "DISPLAY_UNITS",
+    "GUID_NAMESPACE",
+    "SOURCE_DIGEST_ENV",
+    "Var",
+    "Input",
+    "Output",
+    "Parameter",
+    "InvalidParameter",
+    "FmuBase",
+    "tree_digest",
+    "guid_from_digest",
+]
+
+#: SI base-unit exponents (FMI 2.0 BaseUnit attributes) of every unit an FMU may declare.
+UNITS: dict[str, dict[str, int]] = {
+    "1": {},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
+    "s": {"s": 1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "kg": {"kg": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg.m2": {"kg": 1, "m": 2},
+    "1/s": {"s": -1},
+    "N.s": {"kg": 1, "m": 1, "s": -1},
+    "N.m.s": {"kg": 1, "m": 2, "s": -1},
+    "N.m.s2": {"kg": 1, "m": 2},
+}
+
+#: Display units written under their unit (display = factor * value).
+DISPLAY_UNITS: dict[str, tuple[tuple[str, float], ...]] = {
+    "rad": (("deg", 180.0 / math.pi),),
+    "rad/s": (("deg/s", 180.0 / math.pi),),
+}
+
+#: Namespace of the reproducible GUIDs (uuid5 over the source digest).
+GUID_NAMESPACE = uuid.UUID("6f1d3c1e-8a57-5d2c-9b0e-4a7c2f3e9d10")
+
+#: Environment variable through which build_fmu.py hands the source digest to ``to_xml``.
+SOURCE_DIGEST_ENV = "AUVTF_FMI_SOURCE_DIGEST"
+
+_CAUSALITIES = ("input", "output", "parameter")
+_TYPES = ("Real", "Integer", "Boolean", "String")
+_STATUS_CATEGORY = {
+    Fmi2Status.ok: "logAll",
+    Fmi2Status.warning: "logStatusWarning",
+    Fmi2Status.discard: "logStatusDiscard",
+    Fmi2Status.error: "logStatusError",
+    Fmi2Status.fatal: "logStatusFatal",
+}
+_SKIP_DIRS = {"__pycache__"}
+_SKIP_SUFFIXES = (".pyc", ".pyo", "~", ".swp")
+
+
+def fmt_value(x: Any) -> str:
+    """Short, exact text of a value for messages (0.0 -> '0', nan -> 'nan')."""
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, float):
+        s = repr(x)
+        return s[:-2] if s.endswith(".0") else s
+    if isinstance(x, str):
+        return repr(x)
+    return str(x)
+
+
+def tree_digest(root: Path | str) -> str:
+    """SHA-256 over relative paths and contents of the files under root (no caches, no dotfiles).
+
+    Used for reproducible GUIDs when the FMU is built without build_fmu.py (pythonfmu CLI).
+    """
+    root = Path(root)
+    h = hashlib.sha256()
+    files = []
+    for dirpath, dirnames, filenames in os.walk(root):
+        dirnames[:] = sorted(d for d in dirnames if d not in _SKIP_DIRS and not d.startswith("."))
+        for name in filenames:
+            if name.startswith(".") or name.endswith(_SKIP_SUFFIXES):
+                continue
+            files.append(Path(dirpath, name))
+    for path in sorted(files, key=lambda p: p.relative_to(root).as_posix()):
+        rel = path.relative_to(root).as_posix().encode()
+        data = path.read_bytes()
+        h.update(len(rel).to_bytes(8, "little") + rel + len(data).to_bytes(8, "little") + data)
+    return h.hexdigest()
+
+
+def guid_from_digest(model_name: str, digest: str) -> str:
+    """The GUID of a model whose sources hash to digest (stable across rebuilds)."""
+    return str(uuid.uuid5(GUID_NAMESPACE, f"{model_name}:{digest}"))
+
+
+class InvalidParameter(Exception):
+    """A parameter value the model rejects; raise it from on_initialize / on_parameters_changed."""
+
+    def __init__(self, name: str, value: Any, reason: str):
+        self.name, self.value, self.reason = name, value, reason
+        super().__init__(f"invalid parameter {name} = {fmt_value(value)}: {reason}")
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMI scalar variable of a model's declarative table."""
+
+    name: str
+    causality: str
+    unit: Optional[str]
+    description: str
+    start: Any
+    type: str = "Real"
+    variability: str = "continuous"
+    initial: Optional[str] = None
+    gt: Optional[float] = None
+    ge: Optional[float] = None
+    lt: Optional[float] = None
+    le: Optional[float] = None
+    choices: Optional[tuple] = None
+    check: Optional[Callable[[Any], Optional[str]]] = None
+    range_text: Optional[str] = None
+
+    def __post_init__(self) -> None:
+        """Reject inconsistent declarations at class-creation (= build) time."""
+        n = self.name
+        if not n.isidentifier():
+            raise ValueError(f"variable name {n!r} is not a flat identifier")
+        if self.causality not in _CAUSALITIES:
+            raise ValueError(f"{n}: causality must be one of {_CAUSALITIES}")
+        if self.type not in _TYPES:
+            raise ValueError(f"{n}: type must be one of {_TYPES}")
+        if not self.description:
+            raise ValueError(f"{n}: a description is required")
+        if self.type == "Real":
+            if self.unit not in UNITS:
+                raise ValueError(f"{n}: unit {self.unit!r} is not in auvtf_fmi.UNITS")
+            if isinstance(self.start, bool) or not isinstance(self.start, (int, float)):
+                raise ValueError(f"{n}: Real start must be a number")
+            if not math.isfinite(self.start):
+                raise ValueError(f"{n}: start must be finite")
+            object.__setattr__(self, "start", float(self.start))
+        else:
+            if self.unit is not None:
+                raise ValueError(f"{n}: only Real variables carry a unit")
+            py = {"Integer": int, "Boolean": bool, "String": str}[self.type]
+            if type(self.start) is not py:
+                raise ValueError(f"{n}: {self.type} start must be {py.__name__}")
+            if self.variability == "continuous":
+                raise ValueError(f"{n}: {self.type} variables cannot be continuous")
+        if self.causality == "parameter" and self.variability not in ("fixed", "tunable"):
+            raise ValueError(f"{n}: parameters are fixed or tunable")
+        if self.causality != "parameter" and self.variability not in ("continuous", "discrete"):
+            raise ValueError(f"{n}: inputs/outputs are continuous or discrete")
+        if self.initial not in (None, "exact", "calculated"):
+            raise ValueError(f"{n}: initial must be 'exact' or 'calculated'")
+        if self.initial is not None and self.causality != "output":
+            raise ValueError(f"{n}: initial is only declared for outputs")
+        if self.causality != "parameter" and (
+            self.choices or self.check or any(b is not None for b in (self.gt, self.ge, self.lt, self.le))
+        ):
+            raise ValueError(f"{n}: validators are only for parameters")
+        if self.causality == "parameter":
+            reason = self.violation(self.start)
+            if reason:
+                raise ValueError(f"{n}: start {fmt_value(self.start)} is invalid: {reason}")
+
+    def violation(self, value: Any) -> Optional[str]:
+        """Why value is not acceptable for this parameter, or None if it is."""
+        if self.type == "Real" and not math.isfinite(value):
+            return "must be finite"
+        if self.choices is not None and value not in self.choices:
+            return "must be one of " + ", ".join(fmt_value(c) for c in self.choices)
+        lo = self.gt if self.gt is not None else self.ge
+        hi = self.lt if self.lt is not None else self.le
+        bad = (
+            (self.gt is not None and not value > self.gt)
+            or (self.ge is not None and not value >= self.ge)
+            or (self.lt is not None and not value < self.lt)
+            or (self.le is not None and not value <= self.le)
+        )
+        if bad:
+            if self.range_text:
+                text = self.range_text
+            elif lo is not None and hi is not None:
+                text = (("(" if self.gt is not None else "[") + f"{fmt_value(lo)}, {fmt_value(hi)}"
+                        + (")" if self.lt is not None else "]"))
+            else:
+                op, b = next((o, b) for o, b in ((">", self.gt), (">=", self.ge), ("<", self.lt),
+                                                 ("<=", self.le)) if b is not None)
+                return f"must be {op} {fmt_value(b)}"
+            return f"must be in {text}"
+        if self.check is not None:
+            try:
+                return self.check(value)
+            except Exception as exc:  # a broken validator must not kill the instance
+                return f"check failed: {type(exc).__name__}: {exc}"
+        return None
+
+    def to_xml(self, vr: int) -> Element:
+        """The ScalarVariable element, with unit, start and inclusive bounds."""
+        attrib = {"name": self.name, "valueReference": str(vr), "description": self.description,
+                  "causality": self.causality, "variability": self.variability}
+        if self.initial is not None:
+            attrib["initial"] = self.initial
+        sv = Element("ScalarVariable", attrib)
+        tattr: dict[str, str] = {}
+        if self.type == "Real":
+            tattr["unit"] = self.unit
+            if self.ge is not None:
+                tattr["min"] = repr(float(self.ge))
+            if self.le is not None:
+                tattr["max"] = repr(float(self.le))
+        if self.initial != "calculated":
+            s = self.start
+            tattr["start"] = (repr(s) if self.type == "Real" else
+                              ("true" if s else "false") if self.type == "Boolean" else str(s))
+        SubElement(sv, self.type, tattr)
+        return sv
+
+
+def _infer_type(start: Any, type_: Optional[str]) -> str:
+    if type_ is not None:
+        return type_
+    if isinstance(start, bool):
+        return "Boolean"
+    if isinstance(start, str):
+        return "String"
+    return "Real"
+
+
+def Input(name: str, unit: Optional[str], description: str, start: Any = 0.0, *,
+          type: Optional[str] = None, variability: Optional[str] = None) -> Var:
+    """An input (continuous if Real, discrete otherwise)."""
+    t = _infer_type(start, type)
+    return Var(name, "input", unit, description, start, t,
+               variability or ("continuous" if t == "Real" else "discrete"))
+
+
+def Output(name: str, unit: Optional[str], description: str, start: Any = 0.0, *,
+           initial: str = "exact", type: Optional[str] = None,
+           variability: Optional[str] = None) -> Var:
+    """An output; initial="calculated" if on_initialize computes it from parameters."""
+    t = _infer_type(start, type)
+    return Var(name, "output", unit, description, start, t,
+               variability or ("continuous" if t == "Real" else "discrete"), initial)
+
+
+def Parameter(name: str, unit: Optional[str], description: str, start: Any, *,
+              gt: Optional[float] = None, ge: Optional[float] = None,
+              lt: Optional[float] = None, le: Optional[float] = None,
+              choices: Optional[Iterable[Any]] = None,
+              check: Optional[Callable[[Any], Optional[str]]] = None,
+              range_text: Optional[str] = None, tunable: bool = False,
+              type: Optional[str] = None) -> Var:
+    """A fixed (or tunable) parameter with optional bounds, choices and custom check."""
+    return Var(name, "parameter", unit, description, start, _infer_type(start, type),
+               "tunable" if tunable else "fixed", None, gt, ge, lt, le,
+               tuple(choices) if choices is not None else None, check, range_text)
+
+
+def _plain(x: Any) -> Any:
+    """Deep copy of x as JSON-safe plain Python (numpy arrays/scalars via tolist)."""
+    t = type(x)
+    if t is float or t is int or t is str or t is bool or x is None:
+        return x
+    if isinstance(x, dict):
+        out = {}
+        for k, v in x.items():
+            if not isinstance(k, str):
+                raise TypeError(f"private state key {k!r} is not a str")
+            out[k] = _plain(v)
+        return out
+    if isinstance(x, (list, tuple)):
+        return [_plain(v) for v in x]
+    if hasattr(x, "tolist"):
+        return _plain(x.tolist())
+    for base in (bool, int, float, str):
+        if isinstance(x, base):
+            return base(x)
+    raise TypeError(f"private state value of type {t.__name__} is not plain data")
+
+
+class FmuBase(Fmi2Slave):
+    """Declarative FMI 2.0 co-simulation slave; see the module docstring for the API."""
+
+    VARIABLES: ClassVar[Sequence[Var]] = ()
+    #: name -> value reference (== index into self.values); filled per subclass.
+    VR: ClassVar[dict[str, int]] = {}
+    INPUT_NAMES: ClassVar[tuple[str, ...]] = ()
+    OUTPUT_NAMES: ClassVar[tuple[str, ...]] = ()
+    #: Written into the CoSimulation element (build options passed to pythonfmu override them).
+    MODEL_OPTIONS: ClassVar[dict[str, bool]] = {"canGetAndSetFMUstate": True,
+                                                "canSerializeFMUstate": True}
+
+    _VARS: ClassVar[tuple[Var, ...]] = ()
+    _START: ClassVar[list] = []
+    _NI: ClassVar[int] = 0
+    _NO: ClassVar[int] = 0
+    _KIND: ClassVar[tuple[str, ...]] = ()
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Lay out value references once per class: Real in, Real out, Real par, the rest."""
+        super().__init_subclass__(**kwargs)
+        table = tuple(cls.__dict__.get("VARIABLES", cls.VARIABLES))
+        names = [v.name for v in table]
+        dup = {n for n in names if names.count(n) > 1}
+        if dup:
+            raise ValueError(f"{cls.__name__}: duplicate variable names {sorted(dup)}")
+        real = [v for v in table if v.type == "Real"]
+        order = ([v for v in real if v.causality == "input"]
+                 + [v for v in real if v.causality == "output"]
+                 + [v for v in real if v.causality == "parameter"]
+                 + [v for v in table if v.type != "Real"])
+        cls._VARS = tuple(order)
+        cls.VR = {v.name: i for i, v in enumerate(order)}
+        cls._START = [v.start for v in order]
+        cls._NI = sum(1 for v in real if v.causality == "input")
+        cls._NO = sum(1 for v in real if v.causality == "output")
+        cls._KIND = tuple(v.type for v in order)
+        cls.INPUT_NAMES = tuple(v.name for v in order[:cls._NI])
+        cls.OUTPUT_NAMES = tuple(v.name for v in order[cls._NI:cls._NI + cls._NO])
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Set up all state (pythonfmu calls this again on fmi2Reset); never raises."""
+        super().__init__(**kwargs)
+        self.values: list = list(self._START)
+        self._phase = 0                     # 0 instantiated, 1 initialization mode, 2 step mode
+        self._fail: Optional[str] = None    # sticky failure reported by every doStep
+        self._pending: Optional[str] = None  # one-shot failure (illegal set) for the next doStep
+        self._dirty = False                 # a tunable parameter changed since the last step
+        self._get_cache: dict[tuple, Any] = {}
+        self._set_cache: dict[tuple, Any] = {}
+        self.start_time = 0.0
+        self.stop_time: Optional[float] = None
+        self._dedupe_sys_path()
+        try:
+            self.on_create()
+        except BaseException as exc:
+            self._fail = f"on_create failed: {type(exc).__name__}: {exc}"
+            self._log(Fmi2Status.error, self._fail)
+
+    def _dedupe_sys_path(self) -> None:
+        """Drop repeated copies of our resources dir that pythonfmu adds on every instantiate."""
+        try:
+            res, path = self.resources, sys.path
+            if res and path.count(res) > 1:
+                first = path.index(res) + 1
+                path[first:] = [p for p in path[first:] if p != res]
+        except Exception:
+            pass
+
+    # ----------------------------------------------------------------- hooks (override these)
+    def on_create(self) -> None:
+        """Create private state; called on instantiate and on fmi2Reset."""
+
+    def on_initialize(self) -> None:
+        """Called at exitInitializationMode after all parameters passed their checks."""
+
+    def on_step(self, t: float, h: float) -> Sequence[float]:
+        """Advance over [t, t + h]; return all Real outputs in declaration order."""
+        return self.values[self._NI:self._NI + self._NO]
+
+    def on_parameters_changed(self) -> None:
+        """Called before a step after tunable parameters changed (and passed their checks)."""
+
+    def on_terminate(self) -> None:
+        """Called at fmi2Terminate."""
+
+    def get_private_state(self) -> dict:
+        """Extra state beyond the registered variables, as plain data (for FMU state)."""
+        return {}
+
+    def set_private_state(self, state: dict) -> None:
+        """Restore what get_private_state returned (a private deep copy)."""
+
+    # ----------------------------------------------------------------- helpers for subclasses
+    def inputs(self) -> list[float]:
+        """Current Real inputs in declaration order (a copy)."""
+        return self.values[:self._NI]
+
+    def outputs(self) -> list[float]:
+        """Current Real outputs in declaration order (a copy)."""
+        return self.values[self._NI:self._NI + self._NO]
+
+    def set_outputs(self, outs: Sequence[float]) -> None:
+        """Set all Real outputs (e.g. from on_initialize); raises ValueError if any is non-finite."""
+        outs = [float(x) for x in outs]
+        bad = self._first_nonfinite(outs, self._NI, len(outs) == self._NO)
+        if bad:
+            raise ValueError(bad)
+        self.values[self._NI:self._NI + self._NO] = outs
+
+    def value(self, name: str) -> Any:
+        """Current value of any variable by name."""
+        return self.values[self.VR[name]]
+
+    def set_value(self, name: str, x: Any) -> None:
+        """Set any variable by name (for non-Real outputs); no checks beyond the type."""
+        k = self.VR[name]
+        self.values[k] = self._coerce(k, x)
+
+    def params(self) -> dict[str, Any]:
+        """All parameter values by name."""
+        v = self.values
+        return {var.name: v[k] for k, var in enumerate(self._VARS) if var.causality == "parameter"}
+
+    def log_error(self, msg: str) -> None:
+        """Log msg with fmi2Error status."""
+        self._log(Fmi2Status.error, msg)
+
+    def log_warning(self, msg: str) -> None:
+        """Log msg with fmi2Warning status."""
+        self._log(Fmi2Status.warning, msg)
+
+    def log_info(self, msg: str) -> None:
+        """Log msg with fmi2OK status."""
+        self._log(Fmi2Status.ok, msg)
+
+    def _log(self, status: Fmi2Status, msg: str) -> None:
+        """Queue one log line; '%' escaped since the wrapper hands it on as a printf format."""
+        text = str(msg).replace("%", "%%").replace("\r", " ").replace("\n", " ")
+        self.log_queue.append(LogMsg(status, _STATUS_CATEGORY[status], text))
+
+    # ----------------------------------------------------------------- FMI life cycle
+    def setup_experiment(self, start_time: float, stop_time: Optional[float],
+                         tolerance: Optional[float]) -> None:
+        """Remember the experiment's start and stop time."""
+        self.start_time, self.stop_time = start_time, stop_time
+
+    def enter_initialization_mode(self) -> None:
+        """Enter initialization mode (fixed parameters stay settable)."""
+        self._phase = 1
+
+    def exit_initialization_mode(self) -> None:
+        """Check every parameter, then run on_initialize; failures become sticky step errors."""
+        self._phase = 2
+        if self._fail is not None:
+            return
+        try:
+            v = self.values
+            for k, var in enumerate(self._VARS):
+                if var.causality == "parameter":
+                    reason = var.violation(v[k])
+                    if reason:
+                        raise InvalidParameter(var.name, v[k], reason)
+            self.on_initialize()
+            self._dirty = False
+        except (InvalidParameter, ValueError) as exc:
+            # The core's parameter checks raise ValueError with a user-facing message.
+            self._fail = str(exc)
+        except BaseException as exc:
+            self._fail = f"on_initialize failed: {type(exc).__name__}: {exc}"
+        if self._fail is not None:
+            self._log(Fmi2Status.error, self._fail)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        """Check inputs, run on_step, commit outputs only if all are finite; never raises."""
+        try:
+            if self._fail is not None or self._pending is not None or self._phase != 2 or self._dirty:
+                msg = self._step_precondition()
+                if msg is not None:
+                    self._log(Fmi2Status.error, msg)
+                    return False
+            v = self.values
+            ni = self._NI
+            ins = v[:ni]
+            if not math.isfinite(sum(ins)):
+                bad = self._first_nonfinite(ins, 0, True)
+                if bad:
+                    self._log(Fmi2Status.error, f"{bad} at t = {fmt_value(current_time)}")
+                    return False
+            outs = self.on_step(current_time, step_size)
+            if type(outs) is not list:
+                if outs is None:
+                    raise TypeError("on_step must return the Real outputs")
+                outs = [float(x) for x in outs]
+            if len(outs) != self._NO or not math.isfinite(sum(outs)):
+                bad = self._first_nonfinite(outs, ni, len(outs) == self._NO)
+                if bad:
+                    self._log(Fmi2Status.error, f"{bad} after the step at t = "
+                              f"{fmt_value(current_time)}; previous outputs kept")
+                    return False
+            v[ni:ni + self._NO] = outs
+            return True
+        except BaseException as exc:
+            self._log(Fmi2Status.error, f"doStep at t = {fmt_value(current_time)} failed: "
+                      f"{type(exc).__name__}: {exc}")
+            return False
+
+    def _step_precondition(self) -> Optional[str]:
+        """Why the step must be rejected before on_step (sticky/pending errors, tunables)."""
+        if self._fail is not None:
+            return self._fail
+        if self._pending is not None:
+            msg, self._pending = self._pending, None
+            return msg
+        if self._phase != 2:
+            return "doStep called before exitInitializationMode"
+        v = self.values
+        for k, var in enumerate(self._VARS):
+            if var.variability == "tunable":
+                reason = var.violation(v[k])
+                if reason:
+                    return str(InvalidParameter(var.name, v[k], reason))
+        self._dirty = False
+        try:
+            self.on_parameters_changed()
+        except InvalidParameter as exc:
+            self._dirty = True
+            return str(exc)
+        return None
+
+    def _first_nonfinite(self, xs: Sequence[Any], offset: int, length_ok: bool) -> Optional[str]:
+        """Message naming the first non-finite Real in xs (vr offset), or a length mismatch."""
+        if not length_ok:
+            return f"on_step returned {len(xs)} outputs, expected {self._NO}"
+        for i, x in enumerate(xs):
+            if not math.isfinite(x):
+                var = self._VARS[offset + i]
+                return f"{var.causality} {var.name} = {fmt_value(float(x))} is not finite"
+        return None
+
+    def terminate(self) -> None:
+        """Run on_terminate, logging (not raising) its errors."""
+        try:
+            self.on_terminate()
+        except BaseException as exc:
+            self._log(Fmi2Status.error, f"on_terminate failed: {type(exc).__name__}: {exc}")
+
+    # ----------------------------------------------------------------- get/set
+    def get_real(self, vrs: list[int]) -> list[float]:
+        """Real values; request patterns are validated once and cached (slices if contiguous)."""
+        try:
+            s = self._get_cache[tuple(vrs)]
+            if type(s) is slice:
+                return self.values[s]
+            v = self.values
+            return [v[i] for i in s]
+        except KeyError:
+            return self._get_slow(vrs, "Real", float("nan"))
+        except BaseException as exc:
+            self._log(Fmi2Status.error, f"getReal failed: {type(exc).__name__}: {exc}")
+            return [float("nan")] * len(vrs)
+
+    def set_real(self, vrs: list[int], values: list[float]) -> None:
+        """Set Real values; input-only patterns take a cached fast path, the rest are checked."""
+        try:
+            s = self._set_cache[tuple(vrs)]
+            if type(s) is slice:
+                self.values[s] = values
+            else:
+                v = self.values
+                for i, x in zip(s, values):
+                    v[i] = x
+        except KeyError:
+            self._set_slow(vrs, values, "Real")
+        except BaseException as exc:
+            self._log(Fmi2Status.error, f"setReal failed: {type(exc).__name__}: {exc}")
+
+    def get_integer(self, vrs: list[int]) -> list[int]:
+        """Integer values by value reference."""
+        return self._get_slow(vrs, "Integer", 0)
+
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        """Boolean values by value reference."""
+        return self._get_slow(vrs, "Boolean", False)
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        """String values by value reference."""
+        return self._get_slow(vrs, "String", "")
+
+    def set_integer(self, vrs: list[int], values: list[int]) -> None:
+        """Set Integer values by value reference."""
+        self._set_slow(vrs, values, "Integer")
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        """Set Boolean values by value reference."""
+        self._set_slow(vrs, values, "Boolean")
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        """Set String values by value reference."""
+        self._set_slow(vrs, values, "String")
+
+    def _get_slow(self, vrs: list[int], kind: str, dummy: Any) -> list:
+        """Checked get; caches valid Real patterns; bad references log and yield dummies."""
+        try:
+            kinds, v, n = self._KIND, self.values, len(self._KIND)
+            bad = [i for i in vrs if not (0 <= i < n and kinds[i] == kind)]
+            if bad:
+                self._log(Fmi2Status.error, f"get{kind}: value references {bad} are not {kind} "
+                          "variables of this FMU")
+                return [v[i] if 0 <= i < n and kinds[i] == kind else dummy for i in vrs]
+            if kind == "Real":
+                self._remember(self._get_cache, vrs)
+            return [v[i] for i in vrs]
+        except BaseException as exc:
+            self._log(Fmi2Status.error, f"get{kind} failed: {type(exc).__name__}: {exc}")
+            return [dummy] * len(vrs)
+
+    def _set_slow(self, vrs: list[int], values: list, kind: str) -> None:
+        """Checked set: inputs always, parameters per phase/variability, never outputs."""
+        try:
+            kinds, n, ni = self._KIND, len(self._KIND), self._NI
+            problems = []
+            inputs_only = True
+            for i, x in zip(vrs, values):
+                if not (0 <= i < n and kinds[i] == kind):
+                    problems.append(f"value reference {i} is not a {kind} variable")
+                    inputs_only = False
+                    continue
+                var = self._VARS[i]
+                if var.causality == "input":
+                    self.values[i] = self._coerce(i, x)
+                    continue
+                inputs_only = False
+                if var.causality == "output":
+                    problems.append(f"output {var.name} cannot be set")
+                elif var.variability == "fixed" and self._phase == 2:
+                    problems.append(f"fixed parameter {var.name} cannot be set after "
+                                    "initialization")
+                else:
+                    self.values[i] = self._coerce(i, x)
+                    if self._phase == 2:
+                        self._dirty = True
+            if inputs_only and kind == "Real" and len(vrs) == len(values):
+                self._remember(self._set_cache, vrs)
+            if problems:
+                msg = f"set{kind} ignored: " + "; ".join(problems)
+                self._pending = msg
+                self._log(Fmi2Status.error, msg)
+        except BaseException as exc:
+            self._pending = f"set{kind} failed: {type(exc).__name__}: {exc}"
+            self._log(Fmi2Status.error, self._pending)
+
+    def _coerce(self, k: int, x: Any) -> Any:
+        """x converted to the Python type of variable k."""
+        kind = self._KIND[k]
+        return float(x) if kind == "Real" else int(x) if kind == "Integer" else \
+            bool(x) if kind == "Boolean" else str(x)
+
+    @staticmethod
+    def _remember(cache: dict, vrs: list[int]) -> None:
+        """Cache a validated pattern as a slice (contiguous, ascending) or an index tuple."""
+        if len(cache) > 256:
+            cache.clear()
+        key = tuple(vrs)
+        if key and list(key) == list(range(key[0], key[0] + len(key))):
+            cache[key] = slice(key[0], key[0] + len(key))
+        else:
+            cache[key] = key
+
+    # ----------------------------------------------------------------- FMU state
+    def _get_fmu_state(self) -> dict:
+        """A self-contained copy of all variables, flags and private state."""
+        try:
+            return {"model": type(self).__name__, "values": list(self.values),
+                    "phase": self._phase, "fail": self._fail, "dirty": self._dirty,
+                    "private": _plain(self.get_private_state())}
+        except BaseException as exc:
+            msg = f"getFMUstate failed: {type(exc).__name__}: {exc}"
+            self._log(Fmi2Status.error, msg)
+            return {"invalid": msg}
+
+    def _set_fmu_state(self, state: dict) -> None:
+        """Restore a state from _get_fmu_state (possibly deserialized); never raises."""
+        try:
+            if "invalid" in state:
+                raise ValueError(f"state is unusable ({state['invalid']})")
+            if state.get("model") != type(self).__name__ or len(state["values"]) != len(self.values):
+                raise ValueError("state belongs to another model")
+            values = [self._coerce(k, x) for k, x in enumerate(state["values"])]
+            self.set_private_state(_plain(state["private"]))
+            self.values[:] = values
+            self._phase, self._fail, self._dirty = int(state["phase"]), state["fail"], bool(state["dirty"])
+            self._pending = None
+        except BaseException as exc:
+            self._fail = f"setFMUstate failed: {type(exc).__name__}: {exc}"
+            self._log(Fmi2Status.error, self._fail)
+
+    @staticmethod
+    def _fmu_state_to_bytes(state: dict) -> bytes:
+        """JSON bytes of a state (floats round-trip exactly via repr)."""
+        import json
+        try:
+            return json.dumps(state, separators=(",", ":")).encode("utf-8")
+        except BaseException as exc:
+            return json.dumps({"invalid": f"serialization failed: {exc}"}).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict:
+        """Parse bytes from _fmu_state_to_bytes; garbage yields an 'invalid' state."""
+        import json
+        try:
+            state = json.loads(data.decode("utf-8"))
+            return state if isinstance(state, dict) else {"invalid": "not a state object"}
+        except BaseException as exc:
+            return {"invalid": f"deserialization failed: {type(exc).__name__}: {exc}"}
+
+    # ----------------------------------------------------------------- model description
+    def _source_digest(self) -> str:
+        """Digest the GUID derives from: build_fmu.py's, else a hash of the staged resources."""
+        env = os.environ.get(SOURCE_DIGEST_ENV)
+        if env:
+            return env
+        if self.resources and Path(self.resources).is_dir():
+            return tree_digest(self.resources)
+        import inspect
+        files = [inspect.getsourcefile(c) for c in type(self).__mro__ if c.__module__ != "builtins"]
+        h = hashlib.sha256()
+        for f in sorted({f for f in files if f}):
+            h.update(Path(f).read_bytes())
+        return h.hexdigest()
+
+    def to_xml(self, model_options: Mapping[str, Any] = {}) -> Element:
+        """modelDescription with units, UnitDefinitions, full ModelStructure, reproducible GUID."""
+        cls = type(self)
+        attrib = {"fmiVersion": "2.0", "modelName": self.modelName,
+                  "guid": guid_from_digest(self.modelName, self._source_digest())}
+        for attr in ("description", "author", "version", "license", "copyright"):
+            value = getattr(cls, attr, None) or getattr(self, attr, None)
+            if value is not None:
+                attrib[attr] = str(value)
+        attrib.update(generationTool=f"PythonFMU {PYTHONFMU_VERSION} + auvtf_fmi",
+                      variableNamingConvention="flat", numberOfEventIndicators="0")
+        root = Element("fmiModelDescription", attrib)
+
+        options = {o.name: o.value for o in FMI2_MODEL_OPTIONS}
+        options.update(cls.MODEL_OPTIONS)
+        options.update(model_options)
+        cs = {"modelIdentifier": self.modelName, "canNotUseMemoryManagementFunctions": "true"}
+        cs.update({k: str(v).lower() for k, v in options.items()})
+        SubElement(root, "CoSimulation", cs)
+
+        used = sorted({v.unit for v in self._VARS if v.unit is not None})
+        if used:
+            units = SubElement(root, "UnitDefinitions")
+            for name in used:
+                u = SubElement(units, "Unit", {"name": name})
+                SubElement(u, "BaseUnit", {k: str(e) for k, e in UNITS[name].items()})
+                for dname, factor in DISPLAY_UNITS.get(name, ()):
+                    SubElement(u, "DisplayUnit", {"name": dname, "factor": repr(factor)})
+
+        if self.log_categories:
+            cats = SubElement(root, "LogCategories")
+            for name, desc in self.log_categories.items():
+                SubElement(cats, "Category", {"name": name, "description": desc})
+
+        de = getattr(cls, "default_experiment", None) or getattr(self, "default_experiment", None)
+        if de is not None:
+            d = {k: repr(float(x)) for k, x in (("startTime", de.start_time), ("stopTime", de.stop_time),
+                                                ("tolerance", de.tolerance), ("stepSize", de.step_size))
+                 if x is not None}
+            SubElement(root, "DefaultExperiment", d)
+
+        mv = SubElement(root, "ModelVariables")
+        for vr, var in enumerate(self._VARS):
+            mv.append(var.to_xml(vr))
+
+        ms = SubElement(root, "ModelStructure")
+        outs = [i for i, v in enumerate(self._VARS) if v.causality == "output"]
+        if outs:  # outputs change only in doStep: no direct feedthrough (no algebraic loops)
+            node = SubElement(ms, "Outputs")
+            for i in outs:
+                SubElement(node, "Unknown", {"index": str(i + 1), "dependencies": ""})
+        calc = [i for i in outs if self._VARS[i].initial == "calculated"]
+        if calc:
+            node = SubElement(ms, "InitialUnknowns")
+            for i in calc:
+                SubElement(node, "Unknown", {"index": str(i + 1)})
+        return root
