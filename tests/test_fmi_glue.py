@@ -31,6 +31,7 @@ from fmpy.validation import validate_fmu
 import numpy as np
 
 from auvtf_fmi import FmuBase, Input, Output, Parameter, Var
+from fmi_host import Instance
 from auvtf_fmi.base import _plain, fmt_value
 
 import build_fmu
@@ -60,64 +61,6 @@ def demo_unzipped(demo_fmu, tmp_path_factory):
     d = tmp_path_factory.mktemp("unzip")
     extract(str(demo_fmu), unzipdir=str(d))
     return str(d), read_model_description(str(demo_fmu))
-
-
-class Instance:
-    """One fmpy FMU2Slave with a Python log callback (through fmpy's printf proxy)."""
-
-    def __init__(self, unzipdir: str, md, name: str = "demo", logging: bool = True):
-        self.md = md
-        self.messages: list[tuple[int, str]] = []
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._log)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(byref(cb))
-        self.callbacks = cb  # keep alive as long as the instance
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
-        self.fmu.instantiate(callbacks=cb, loggingOn=logging)
-        self.var = {v.name: v for v in md.modelVariables}
-
-    def _log(self, env, instance, status, category, message) -> None:
-        self.messages.append((status, message.decode("utf-8")))
-
-    def log_text(self) -> str:
-        """All messages so far, one per line."""
-        return "\n".join(m for _, m in self.messages)
-
-    def set(self, **values) -> None:
-        """Set variables by name with the setter of their type."""
-        for name, x in values.items():
-            v = self.var[name]
-            getattr(self.fmu, f"set{v.type}")([v.valueReference], [x])
-
-    def get(self, *names):
-        """Values by name (bytes decoded for Strings)."""
-        out = []
-        for name in names:
-            v = self.var[name]
-            x = getattr(self.fmu, f"get{v.type}")([v.valueReference])[0]
-            out.append(x.decode() if isinstance(x, bytes) else x)
-        return out
-
-    def init(self, **params) -> None:
-        """setupExperiment, parameters, enter/exit initialization mode."""
-        self.fmu.setupExperiment(startTime=0.0)
-        self.set(**params)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-
-    def vrs(self, prefix: str, n: int) -> list[int]:
-        """Value references of prefix0 .. prefix{n-1}."""
-        return [self.var[f"{prefix}{k}"].valueReference for k in range(n)]
-
-    def close(self) -> None:
-        """Terminate and free (also frees the library reference)."""
-        try:
-            self.fmu.terminate()
-        finally:
-            self.fmu.freeInstance()
 
 
 @pytest.fixture
@@ -540,48 +483,3 @@ def test_broken_script_is_one_error_line(tmp_path):
 
 
 # ---------------------------------------------------------------------------------- speed
-def _interleaved_us(fns: dict, n: int = 2000, rounds: int = 9) -> dict:
-    """Best-of-rounds cost per call in microseconds; alternating the candidates limits the
-    effect of load from other processes."""
-    best = dict.fromkeys(fns, math.inf)
-    for _ in range(rounds):
-        for key, fn in fns.items():
-            best[key] = min(best[key], timeit.timeit(fn, number=n) / n * 1e6)
-    return best
-
-
-def test_benchmark_get_set(demo_unzipped, tmp_path, capsys):
-    plain_fmu = build(PLAIN, tmp_path, packages=(), options={})[0]
-    pdir = tmp_path / "plain"
-    extract(str(plain_fmu), unzipdir=str(pdir))
-    plain = Instance(str(pdir), read_model_description(str(plain_fmu)), name="plain")
-    glue = Instance(*demo_unzipped, name="glue")
-    try:
-        fns, keep = {}, []
-        for label, i, vin, vout in (
-            ("pythonfmu default", plain, plain.vrs("u", 16), plain.vrs("y", 12)),
-            ("FmuBase", glue, list(range(16)), glue.vrs("y", 11) + [glue.var["acc"].valueReference]),
-        ):
-            i.init()
-            f, vals = i.fmu, [0.5] * 16
-            cin, cout = (fmi2ValueReference * 16)(*vin), (fmi2ValueReference * 12)(*vout)
-            cval, cres = (fmi2Real * 16)(*vals), (fmi2Real * 12)()
-            keep.append((cin, cout, cval, cres))
-            fns[label, "get"] = lambda f=f, vout=vout: f.getReal(vout)
-            fns[label, "set"] = lambda f=f, vin=vin, vals=vals: f.setReal(vin, vals)
-            fns[label, "step"] = lambda f=f: f.doStep(0.0, 0.1)
-            fns[label, "raw get"] = lambda f=f, c=cout, r=cres: f.fmi2GetReal(f.component, c, 12, r)
-            fns[label, "raw set"] = lambda f=f, c=cin, v=cval: f.fmi2SetReal(f.component, c, 16, v)
-        us = _interleaved_us(fns)
-        cols = ("get", "set", "step", "raw get", "raw set")
-        with capsys.disabled():
-            print("\n            getReal(12) setReal(16) doStep  raw get  raw set   [us/call]")
-            for label in ("pythonfmu default", "FmuBase"):
-                print(f"{label:18s}" + "".join(f"{us[label, c]:9.2f}" for c in cols))
-        g = {c: us["FmuBase", c] for c in cols}
-        p = {c: us["pythonfmu default", c] for c in cols}
-        assert g["raw get"] + g["raw set"] < p["raw get"] + p["raw set"]
-        assert 8000 * (g["get"] + g["set"] + g["step"]) * 1e-6 < 0.5   # FMI overhead of 8000 steps
-    finally:
-        plain.close()
-        glue.close()

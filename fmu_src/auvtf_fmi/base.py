@@ -386,6 +386,25 @@ def _plain(x: Any) -> Any:
     raise TypeError(f"private state value of type {t.__name__} is not plain data")
 
 
+#: References to FMU script module namespaces; see _compensate_findclass_decref.
+_SCRIPT_GLOBALS: list = []
+
+
+def _compensate_findclass_decref(cls: type) -> None:
+    """Work around a reference-count bug in pythonfmu 0.7.0's C++ loader.
+
+    Every fmi2Instantiate runs ``findClass``, which executes the FMU script in the script
+    module's namespace and then calls ``Py_DECREF`` on that namespace, a *borrowed* reference.
+    After a few instantiations in one process the namespace is freed while the module still
+    uses it, and the next fmi2Instantiate fails ("module has no attribute ...") or crashes the
+    host. The class statement of the script runs once per findClass, so holding one reference
+    to the namespace per class creation balances the loader's extra decrement exactly.
+    """
+    module = sys.modules.get(cls.__module__)
+    if module is not None:
+        _SCRIPT_GLOBALS.append(module.__dict__)
+
+
 class FmuBase(Fmi2Slave):
     """Declarative FMI 2.0 co-simulation slave; see the module docstring for the API."""
 
@@ -407,6 +426,7 @@ class FmuBase(Fmi2Slave):
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """Lay out value references once per class: Real in, Real out, Real par, the rest."""
         super().__init_subclass__(**kwargs)
+        _compensate_findclass_decref(cls)
         table = tuple(cls.__dict__.get("VARIABLES", cls.VARIABLES))
         names = [v.name for v in table]
         dup = {n for n in names if names.count(n) > 1}
