@@ -62,12 +62,15 @@ class FmuSpec:
         return self.script.stem
 
 
-#: The FMUs of the project; add QuatTransverseController.py, ObserverAuxController.py here.
+#: The FMUs of the project: plant, the three controllers, and the scenario's saturation and
+#: signals for masters that cannot compute them (libcosim; see runner/osp.py).
 FMUS: tuple[FmuSpec, ...] = (
     FmuSpec(SRC / "AuvPlant.py"),
     FmuSpec(SRC / "TransverseFuzzyController.py"),
     FmuSpec(SRC / "QuatTransverseController.py"),
     FmuSpec(SRC / "ObserverAuxController.py"),
+    FmuSpec(SRC / "TorqueSaturation.py"),
+    FmuSpec(SRC / "ScenarioSignals.py"),
 )
 
 

@@ -8,6 +8,11 @@ wrap, and records the same columns under the same names (``plant.*``, ``controll
 Row k of the result holds the values at t_k = k h: the plant's outputs at t_k, the controller's
 outputs of its step at t_k, and the runner's signals held over [t_k, t_k + h]. The last row is
 t = stop_time (the controller steps there too, the plant does not).
+
+The Jacobi mode is libcosim's fixed-step algorithm on the exported system (runner/osp.py), so
+that it can be matched bit for bit: its time grid is libcosim's, integer nanoseconds, t_k =
+(k * step_ns) / 1e9 (``jacobi_time``; it may differ from k * h by an ulp), the models step by
+t_(k+1) - t_k, and a command reaches the plant two steps later (the saturation is an FMU there).
 """
 
 from __future__ import annotations
@@ -23,6 +28,19 @@ from .scenario import Scenario
 ALGORITHMS = ("gauss-seidel", "jacobi")
 
 RUNNER_SIGNALS = ("theta_d", "psi_d", "tau_y_applied", "tau_z_applied", "tau_d_x", "tau_d_y", "tau_d_z")
+
+
+def step_nanoseconds(step: float) -> int:
+    """The communication step in whole nanoseconds, libcosim's time base (used by Jacobi mode)."""
+    ns = round(step * 1e9)
+    if ns < 1 or abs(ns - step * 1e9) > 1e-6:
+        raise ValueError(f"step = {step!r} s is not a whole number of nanoseconds (libcosim's time base)")
+    return ns
+
+
+def jacobi_time(k: int, step_ns: int) -> float:
+    """t_k of the Jacobi mode: the time point k * step_ns ns as the double libcosim hands the FMUs."""
+    return (k * step_ns) / 1e9
 
 
 def make_params(params_type: type, overrides: Optional[Mapping[str, Any]] = None) -> Any:
@@ -62,15 +80,21 @@ def simulate(scenario: Scenario, controller: str = "proposed",
     h = scenario.step
     n = scenario.steps
     applied_prev = (0.0, 0.0)
-    command_prev = ctrl.tau_cmd
+    command_prev = command_older = ctrl.tau_cmd
     jacobi = algorithm == "jacobi"
+    step_ns = step_nanoseconds(h) if jacobi else 0
     for k in range(n + 1):
-        t = scenario.time(k)
+        t = jacobi_time(k, step_ns) if jacobi else scenario.time(k)
         y = plant.outputs()
         theta_d, psi_d = scenario.setpoint(t)
         if jacobi:
-            # Every model steps on the outputs of the previous communication point.
-            applied = scenario.saturate(command_prev)
+            # libcosim's fixed-step algorithm on the exported system (runner/osp.py): every FMU
+            # steps on the values transferred after the previous step, and the saturation is an
+            # FMU of its own, so a command reaches the plant two steps later (the initial command
+            # before that). Setpoint and disturbance come from a look-ahead source (no delay); the
+            # controller gets the torque applied over the previous interval, as in Gauss-Seidel.
+            applied = scenario.saturate(command_older)
+            command_older = command_prev
             command_prev = ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev)
         else:
             applied = scenario.saturate(ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev))
@@ -78,7 +102,7 @@ def simulate(scenario: Scenario, controller: str = "proposed",
         rows.append((t,) + y.values() + ctrl.output_values()
                     + (theta_d, psi_d, applied[0], applied[1], dist[0], dist[1], dist[2]))
         if k < n:
-            plant.step(h, applied, dist)
+            plant.step(jacobi_time(k + 1, step_ns) - t if jacobi else h, applied, dist)
         applied_prev = applied
         if progress is not None:
             progress(k + 1, n + 1)

@@ -1,0 +1,328 @@
+"""Command line: ``python -m runner build|run|info`` (also the ``auvtf`` console script).
+
+    build [--force] [--fmu-dir DIR]
+    run SCENARIO [--controller NAME] [--out DIR] [--set NAME=VALUE ...]
+                 [--algorithm gauss-seidel|jacobi] [--progress|--no-progress]
+                 [--fmu-dir DIR] [--no-build]
+    info [--fmu-dir DIR]
+
+Exit status: 0 success, 2 user error (``UsageError``: one line ``error: ...`` on stderr, no
+traceback), 1 simulation or build failure. Each sub-command is one entry of ``COMMANDS`` (a
+parser-setup function and a handler), so new commands plug in without touching ``main``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Optional, Sequence
+
+from .errors import BuildFailed, RunnerError, UsageError
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with errors raised as UsageError (one line, exit 2) instead of usage + exit."""
+
+    def error(self, message: str) -> Any:  # type: ignore[override]
+        raise UsageError(f"{self.prog}: {message}")
+
+
+@dataclass(frozen=True)
+class Command:
+    """A sub-command: its help line, how to declare its arguments, what it does."""
+
+    help: str
+    setup: Callable[[argparse.ArgumentParser], None]
+    handler: Callable[[argparse.Namespace], int]
+
+
+# --------------------------------------------------------------------------- FMUs
+
+def _build_module() -> Any:
+    """``build_fmu`` from the repository root (next to ``runner/``)."""
+    from .master import repo_root
+    root = str(repo_root())
+    if root not in sys.path:
+        sys.path.insert(0, root)
+    try:
+        return importlib.import_module("build_fmu")
+    except ModuleNotFoundError as exc:
+        if exc.name != "build_fmu":
+            raise
+        raise UsageError(f"cannot build the FMUs: build_fmu.py not found in {root} "
+                         "(use --no-build with prebuilt FMUs in --fmu-dir)") from None
+
+
+def build_fmus(fmu_dir: Path, force: bool = False,
+               log: Optional[Callable[[str], None]] = print) -> List[Path]:
+    """``build_fmu.build_all`` (rebuilds only stale FMUs); build errors become BuildFailed."""
+    bf = _build_module()
+    try:
+        return bf.build_all(out_dir=fmu_dir, force=force, log=log)
+    except bf.BuildError as exc:
+        raise BuildFailed(f"building the FMUs failed: {exc}", getattr(exc, "status", 1)) from None
+
+
+def _fmu_dir(args: argparse.Namespace) -> Path:
+    from .master import default_fmu_dir
+    return Path(args.fmu_dir) if args.fmu_dir is not None else default_fmu_dir()
+
+
+def _add_fmu_dir(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fmu-dir", metavar="DIR", default=None,
+                   help="directory of the FMUs (default: build/fmu in the repository)")
+
+
+# --------------------------------------------------------------------------- build
+
+def _setup_build(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    _add_fmu_dir(p)
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    build_fmus(_fmu_dir(args), force=args.force, log=print)
+    return 0
+
+
+# --------------------------------------------------------------------------- run
+
+def _setup_run(p: argparse.ArgumentParser) -> None:
+    from auvtf.closed_loop import ALGORITHMS
+    from auvtf.registry import CONTROLLERS
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="bundled scenario name (see `info`) or path of a scenario .toml file")
+    p.add_argument("--controller", default="proposed", choices=list(CONTROLLERS),
+                   help="controller FMU to run (default: proposed)")
+    p.add_argument("--out", default="results", metavar="DIR",
+                   help="results directory; files go to DIR/<scenario>/<controller>.csv|json "
+                        "(default: results)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="sets",
+                   help="parameter override: controller.NAME=V, plant.NAME=V or a bare NAME "
+                        "(repeatable; wins over the scenario file)")
+    p.add_argument("--algorithm", default=None, choices=list(ALGORITHMS),
+                   help="master algorithm (default: gauss-seidel; libcosim runs jacobi only)")
+    p.add_argument("--engine", default="fmpy", choices=["fmpy", "libcosim"],
+                   help="fmpy: the runner's master; libcosim: export the system (export-osp) and "
+                        "run it in libcosim through libcosimpy (default: fmpy)")
+    p.add_argument("--export-dir", default=None, metavar="DIR",
+                   help="with --engine libcosim: keep the exported system in DIR")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true", default=None,
+                   help="show the progress bar even if stderr is not a terminal")
+    g.add_argument("--no-progress", action="store_false", dest="progress",
+                   help="never show the progress bar")
+    _add_fmu_dir(p)
+    p.add_argument("--no-build", action="store_true",
+                   help="use the FMUs as they are (do not rebuild stale or missing ones)")
+
+
+def _build_log(line: str) -> None:
+    """During ``run``: report only FMUs that were actually (re)built, on stderr."""
+    if not line.startswith("up to date"):
+        print(line, file=sys.stderr)
+
+
+def _check_writable(directory: Path) -> None:
+    """Fail before a run (not after it) if ``directory`` cannot be created or written."""
+    probe = directory
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise UsageError(f"cannot write the results under {directory}: {probe} is not a writable directory")
+
+
+def _overrides(spec: Any, controller: str, sets: Sequence[str]) -> Dict[str, Dict[str, Any]]:
+    """The scenario file's parameter overrides with --set on top, validated (before any build)."""
+    from .params import params_type, parse_assignment, validate
+    overrides: Dict[str, Dict[str, Any]] = {"plant": spec.plant_overrides(),
+                                            "controller": spec.controller_overrides(controller)}
+    for text in sets:
+        target, name, value = parse_assignment(text, controller)
+        overrides[target][name] = value
+    for target, values in overrides.items():
+        validate(params_type(target, controller), values, f"{target}: ")
+    return overrides
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from . import master, results, scenarios, summary
+    from .progress import ProgressBar
+
+    spec = scenarios.load(args.scenario)
+    controller = args.controller
+    overrides = _overrides(spec, controller, args.sets)
+    if args.engine == "libcosim":
+        from . import libcosim_engine
+        libcosim_engine.require_libcosimpy()
+        if args.algorithm == "gauss-seidel":
+            raise UsageError("--engine libcosim runs libcosim's fixed-step (Jacobi) algorithm: "
+                             "use --algorithm jacobi or leave it out")
+        algorithm = "jacobi"
+    else:
+        if args.export_dir is not None:
+            raise UsageError("--export-dir needs --engine libcosim")
+        algorithm = args.algorithm or "gauss-seidel"
+    _check_writable(Path(args.out) / spec.name)
+    fmu_dir = _fmu_dir(args)
+    if not args.no_build:
+        build_fmus(fmu_dir, log=_build_log)
+    show = args.progress if args.progress is not None else sys.stderr.isatty()
+    bar = ProgressBar(f"{spec.name}/{controller}") if show else None
+    try:
+        if args.engine == "libcosim":
+            result = libcosim_engine.run_libcosim(spec.scenario, controller, overrides["controller"],
+                                                  overrides["plant"], bar, fmu_dir, args.export_dir)
+        else:
+            result = master.simulate(spec.scenario, controller, overrides["controller"],
+                                     overrides["plant"], algorithm, bar, fmu_dir)
+    finally:
+        if bar is not None:
+            bar.close()
+    write = libcosim_engine.write_result if args.engine == "libcosim" else results.write_result
+    try:
+        csv_path, json_path = write(result, args.out)
+    except OSError as exc:
+        raise UsageError(f"cannot write the results under {args.out}: {exc}") from None
+    cols = result.columns
+    err = summary.final_error_norm(cols)
+    sat = summary.time_in_saturation(cols, spec.scenario)
+    sc = spec.scenario
+    print(f"{sc.name} / {controller} ({args.engine}, {algorithm}): {result.steps} steps of {sc.step:g} s")
+    print(f"  final attitude error  {err:.6g} rad ({math.degrees(err):.4g} deg)")
+    print(f"  time in saturation    {sat:.6g} s of {sc.stop_time:g} s")
+    print(f"  wall time             {result.wall_time:.3f} s (stepping loop {result.loop_time:.3f} s)")
+    print(f"  {csv_path}")
+    print(f"  {json_path}")
+    return 0
+
+
+# --------------------------------------------------------------------------- export-osp
+
+def _setup_export_osp(p: argparse.ArgumentParser) -> None:
+    from auvtf.registry import CONTROLLERS
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="bundled scenario name (see `info`) or path of a scenario .toml file")
+    p.add_argument("--controller", default="proposed", choices=list(CONTROLLERS),
+                   help="controller FMU of the system (default: proposed)")
+    p.add_argument("--out", required=True, metavar="DIR",
+                   help="directory for the FMUs, OspSystemStructure.xml, export.json, README.md")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="sets",
+                   help="parameter override, as for run (written as an initial value)")
+    _add_fmu_dir(p)
+    p.add_argument("--no-build", action="store_true",
+                   help="use the FMUs as they are (do not rebuild stale or missing ones)")
+
+
+def _cmd_export_osp(args: argparse.Namespace) -> int:
+    from . import osp, scenarios
+
+    spec = scenarios.load(args.scenario)
+    overrides = _overrides(spec, args.controller, args.sets)
+    fmu_dir = _fmu_dir(args)
+    if not args.no_build:
+        build_fmus(fmu_dir, log=_build_log)
+    try:
+        exp = osp.export_osp(spec.scenario, args.controller, Path(args.out), overrides["controller"],
+                             overrides["plant"], fmu_dir)
+    except OSError as exc:
+        raise UsageError(f"cannot write the system into {args.out}: {exc}") from None
+    sc = spec.scenario
+    print(f"{sc.name} / {args.controller}: libcosim system of {len(exp.fmus)} FMUs, "
+          f"{exp.steps} steps of {sc.step:g} s ({exp.step_ns} ns)")
+    print(f"  {exp.system_file}")
+    return 0
+
+
+# --------------------------------------------------------------------------- info
+
+def _setup_info(p: argparse.ArgumentParser) -> None:
+    _add_fmu_dir(p)
+
+
+def _table(rows: Sequence[Sequence[str]], indent: str = "  ") -> List[str]:
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    return [indent + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from fmpy import read_model_description
+
+    from auvtf.registry import CONTROLLERS
+
+    from . import scenarios
+    from .master import PLANT_MODEL, fmu_file
+
+    lines = ["Scenarios (bundled; or give the path of a .toml file):"]
+    rows = []
+    for name in scenarios.bundled_names():
+        spec = scenarios.load(name)
+        rows.append((name, spec.scenario.description))
+    lines += _table(rows)
+    lines += ["", "Controllers (--controller):"]
+    lines += _table([(c.name, f"{c.fmu_name}.fmu", c.summary) for c in CONTROLLERS.values()])
+    fmu_dir = _fmu_dir(args)
+    lines += ["", f"FMUs in {fmu_dir}:"]
+    models = [PLANT_MODEL] + [c.fmu_name for c in CONTROLLERS.values()]
+    others = sorted(p.stem for p in fmu_dir.glob("*.fmu") if p.stem not in models)
+    for model in models + others:
+        path = fmu_file(model, fmu_dir)
+        if not path.is_file():
+            lines.append(f"  {model}.fmu: not built (run `python -m runner build`)")
+            continue
+        try:
+            md = read_model_description(str(path))
+        except Exception as exc:
+            lines.append(f"  {model}.fmu: unreadable model description: {' '.join(str(exc).split())}")
+            continue
+        lines.append(f"  {model}.fmu  guid {md.guid}  ({md.generationTool or 'unknown tool'})")
+        rows = [("name", "causality", "type", "unit", "description")]
+        for v in md.modelVariables:
+            rows.append((v.name, v.causality or "", v.type, v.unit or v.declaredType and
+                         v.declaredType.unit or "", v.description or ""))
+        lines += _table(rows, indent="    ")
+    print("\n".join(lines))
+    return 0
+
+
+COMMANDS: Dict[str, Command] = {
+    "build": Command("build the FMUs (only those whose sources changed)", _setup_build, _cmd_build),
+    "run": Command("run one co-simulation and write its CSV and JSON", _setup_run, _cmd_run),
+    "export-osp": Command("write a self-contained libcosim (OSP) system of a scenario",
+                          _setup_export_osp, _cmd_export_osp),
+    "info": Command("list bundled scenarios, controllers and the FMUs' variables", _setup_info, _cmd_info),
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with one sub-parser per entry of COMMANDS."""
+    parser = _Parser(prog="auvtf", description="REMUS100 attitude FMUs: build, co-simulate, inspect.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name, cmd in COMMANDS.items():
+        p = sub.add_parser(name, help=cmd.help, description=cmd.help)
+        cmd.setup(p)
+        p.set_defaults(handler=cmd.handler)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Entry point; returns the exit status (user errors print one line and return 2)."""
+    try:
+        args = build_parser().parse_args(argv)
+        return args.handler(args)
+    except RunnerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # Output piped into e.g. `head`: stop quietly (and keep Python from complaining at exit).
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1

@@ -1,0 +1,651 @@
+"""The fmpy co-simulation master: plant FMU + controller FMU, Gauss-Seidel or Jacobi.
+
+It performs exactly the algorithm of the in-process reference ``auvtf.closed_loop.simulate``
+(fmi-contract.md, "The runner") on the FMUs ``<fmu_dir>/AuvPlant.fmu`` (instance ``plant``) and
+``<fmu_dir>/<ControllerSpec.fmu_name>.fmu`` (instance ``controller``). Per communication
+point k (Gauss-Seidel: t = ``Scenario.time(k)`` = k h, every step of length h):
+
+- Gauss-Seidel: read the plant outputs at t; set the controller inputs (plant outputs,
+  ``Scenario.setpoint(t)``, the torques applied over the previous interval); controller doStep;
+  read its outputs; applied = ``Scenario.saturate(command)``; set the plant inputs (applied,
+  ``Scenario.disturbance(t)``); plant doStep (not at the last point t = stop_time).
+- Jacobi (libcosim's fixed-step algorithm on the exported system, where the saturation is an
+  FMU of its own): every FMU steps on the values transferred after the previous step, so the
+  controller's command reaches the plant two steps later (its initial outputs before that);
+  setpoint and disturbance are not delayed, and the controller gets the torques applied over the
+  previous interval, as in Gauss-Seidel. Its time grid is libcosim's integer nanoseconds,
+  t_k = ``jacobi_time(k, step_ns)``, and both FMUs step by t_(k+1) - t_k.
+
+Row k of the result holds ``column_names(controller)``: t, the plant's outputs at t, the
+controller's outputs of its step at t and the runner's signals held over [t, t + h].
+
+Speed: all value-reference and value arrays are preallocated; the FMUs write their outputs
+straight into the preallocated result array (one fmi2GetReal per FMU and step, through ctypes
+prototypes of the raw FMI functions that take plain addresses) and the plant reads its inputs
+straight from the result row, so the loop allocates nothing but Python floats. Every FMI status
+is checked; a non-OK status raises ``SimulationError`` with the instance's last log line. FMU
+log messages are captured (``loggingOn``) through fmpy's printf proxy and returned.
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import hashlib
+import math
+import shutil
+import sys
+import tempfile
+import time as _time
+import zipfile
+from ctypes import CFUNCTYPE, byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException, calloc, free
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.logging import addLoggerProxy
+
+from auvtf import controller as controller_model
+from auvtf import plant as plant_model
+from auvtf.closed_loop import ALGORITHMS, RUNNER_SIGNALS, column_names, jacobi_time, step_nanoseconds
+from auvtf.plant import PlantParams
+from auvtf.registry import controller_spec
+from auvtf.scenario import Scenario
+
+from . import params as P
+from .errors import SimulationError, UsageError
+
+PLANT_MODEL = "AuvPlant"
+PLANT_INSTANCE = "plant"
+CONTROLLER_INSTANCE = "controller"
+#: Plant parameters the runner sets from the scenario's initial state (not overridable).
+INITIAL_STATE_PARAMETERS = ("phi0", "theta0", "psi0", "omega_x0", "omega_y0", "omega_z0")
+#: Which runner signal drives each plant input.
+PLANT_INPUT_SOURCES = {"tau_y": "tau_y_applied", "tau_z": "tau_z_applied", "tau_d_x": "tau_d_x",
+                       "tau_d_y": "tau_d_y", "tau_d_z": "tau_d_z"}
+#: Controller inputs the runner computes (the rest are plant outputs of the same name).
+CONTROLLER_RUNNER_INPUTS = ("theta_d", "psi_d", "tau_y_applied", "tau_z_applied")
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_ERROR, _FATAL = 3, 4
+
+# Raw FMI 2.0 prototypes taking plain integer addresses (no per-call ctypes conversions).
+_ARRAY_FN = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
+_DO_STEP_FN = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
+
+ProgressCallback = Callable[[int, int], None]
+
+
+def repo_root() -> Path:
+    """The repository (the directory that holds ``runner/`` and ``build_fmu.py``)."""
+    return Path(__file__).resolve().parent.parent
+
+
+def default_fmu_dir() -> Path:
+    """Where ``build_fmu.build_all()`` puts the FMUs: ``<repo>/build/fmu``."""
+    return repo_root() / "build" / "fmu"
+
+
+def fmu_file(model: str, fmu_dir: Optional[Path] = None) -> Path:
+    """``<fmu_dir>/<model>.fmu``."""
+    return Path(fmu_dir if fmu_dir is not None else default_fmu_dir()) / f"{model}.fmu"
+
+
+def sha256_of(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass(frozen=True)
+class LogRecord:
+    """One message an FMU sent to the logger callback."""
+
+    instance: str
+    status: str
+    category: str
+    message: str
+
+
+@dataclass(frozen=True)
+class FmuInfo:
+    """Provenance of one FMU used in a run."""
+
+    instance: str
+    model_identifier: str
+    path: str
+    guid: str
+    sha256: str
+    generation_tool: str
+
+
+@dataclass
+class RunResult:
+    """Columns (``names``, one per column of ``data``) plus what is needed to reproduce the run."""
+
+    scenario: Scenario
+    controller: str
+    algorithm: str
+    names: Tuple[str, ...]
+    data: np.ndarray
+    parameters: Dict[str, Dict[str, Any]]
+    overrides: Dict[str, Dict[str, Any]]
+    fmus: Dict[str, FmuInfo]
+    wall_time: float
+    loop_time: float
+    log: List[LogRecord] = field(default_factory=list)
+
+    @property
+    def steps(self) -> int:
+        """Number of communication steps (rows - 1)."""
+        return self.data.shape[0] - 1
+
+    @property
+    def columns(self) -> Dict[str, np.ndarray]:
+        """Column name -> 1-D array (views into ``data``), ``time`` first."""
+        return {name: self.data[:, i] for i, name in enumerate(self.names)}
+
+    def column(self, name: str) -> np.ndarray:
+        """One column by name."""
+        return self.data[:, self.names.index(name)]
+
+
+_EXTRACT_ROOT: Optional[str] = None
+_EXTRACTED: Dict[str, str] = {}
+
+
+def _extracted(path: Path, sha256: str) -> str:
+    """The FMU unzipped once per process and file content (removed at exit).
+
+    Reused across runs: repeated runs in one process skip the unzip, and the in-process Python
+    modules a pythonfmu FMU imported from its resources stay backed by their files.
+    """
+    global _EXTRACT_ROOT
+    if sha256 not in _EXTRACTED:
+        if _EXTRACT_ROOT is None:
+            _EXTRACT_ROOT = tempfile.mkdtemp(prefix="auvtf_runner_")
+            atexit.register(shutil.rmtree, _EXTRACT_ROOT, True)
+        target = tempfile.mkdtemp(prefix=f"{path.stem}_", dir=_EXTRACT_ROOT)
+        extract(str(path), unzipdir=target)
+        _EXTRACTED[sha256] = target
+    return _EXTRACTED[sha256]
+
+
+def _dedupe_sys_path(entry: str) -> None:
+    """Keep one ``entry`` in sys.path (pythonfmu inserts its resources dir on every instantiation)."""
+    if sys.path.count(entry) > 1:
+        first = sys.path.index(entry)
+        sys.path[:] = sys.path[:first + 1] + [p for p in sys.path[first + 1:] if p != entry]
+
+
+def check_module_cache(path: Path) -> None:
+    """Refuse an FMU whose Python code this process would silently replace by other code.
+
+    A pythonfmu FMU runs in the host's interpreter and shares its module cache: a module or
+    package the FMU embeds in ``resources/`` but that this process has already imported (the
+    runner itself imports ``auvtf``; a previous run may have imported the FMU's script) is NOT
+    loaded from the FMU. Running is only faithful if those files are identical; otherwise the FMU
+    is stale with respect to the source tree (or another build was loaded before), and the
+    result would not correspond to the recorded FMU hash.
+    """
+    try:
+        with zipfile.ZipFile(path) as zf:
+            embedded = {n[len("resources/"):]: n for n in zf.namelist()
+                        if n.startswith("resources/") and n.endswith(".py")}
+            for rel, member in sorted(embedded.items()):
+                top = rel.split("/", 1)[0]
+                name = top[:-3] if top.endswith(".py") else top
+                module = sys.modules.get(name)
+                origin = getattr(module, "__file__", None) if module is not None else None
+                if origin is None:
+                    continue
+                host = Path(origin) if top.endswith(".py") else Path(origin).parent / rel.split("/", 1)[1]
+                if not host.is_file() or host.read_bytes() != zf.read(member):
+                    raise UsageError(
+                        f"{path.name} embeds {rel} that differs from the {name!r} this process has "
+                        f"already loaded ({host}); the FMU would run the loaded code: rebuild the FMUs "
+                        "(`python -m runner build`) or run in a fresh process")
+    except (OSError, zipfile.BadZipFile) as exc:
+        raise SimulationError(f"cannot read {path}: {exc}") from None
+
+
+class _LogSink:
+    """The FMI logger callback (shared by both instances): keeps every message, never raises."""
+
+    def __init__(self) -> None:
+        self.raw: List[Tuple[bytes, int, Optional[bytes], Optional[bytes]]] = []
+        self.callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._log)
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        # Replaces the logger by a native proxy that formats printf arguments, then calls ours.
+        addLoggerProxy(byref(self.callbacks))
+
+    def _log(self, env: Any, instance: Optional[bytes], status: int, category: Optional[bytes],
+             message: Optional[bytes]) -> None:
+        self.raw.append((instance or b"", status, category, message))
+
+    @staticmethod
+    def _text(b: Optional[bytes]) -> str:
+        return b.decode("utf-8", "replace") if b else ""
+
+    def records(self) -> List[LogRecord]:
+        return [LogRecord(self._text(i), STATUS_NAMES[s] if 0 <= s < len(STATUS_NAMES) else str(s),
+                          self._text(c), self._text(m)) for i, s, c, m in self.raw]
+
+    def last_line(self, instance: str) -> Optional[str]:
+        key = instance.encode()
+        for i, _, _, m in reversed(self.raw):
+            if i == key:
+                return " ".join(self._text(m).split())
+        return None
+
+
+class _Instance:
+    """One FMU instance: model description, raw FMI functions, status bookkeeping."""
+
+    def __init__(self, name: str, path: Path, sink: _LogSink) -> None:
+        self.name = name
+        self.path = path
+        self.sink = sink
+        self.fmu: Optional[FMU2Slave] = None
+        self.component: Optional[int] = None
+        self.fatal = False
+        self.errored = False
+        self.initialized = False
+        self.unzip_dir: Optional[str] = None
+        if not path.is_file():
+            raise UsageError(f"FMU not found: {path} (build it with `python -m runner build`)")
+        try:
+            self.md = read_model_description(str(path))
+        except Exception as exc:
+            raise SimulationError(f"{name}: cannot read the model description of {path}: {exc}") from None
+        if self.md.coSimulation is None:
+            raise SimulationError(f"{name}: {path} is not a co-simulation FMU")
+        self.variables = {v.name: v for v in self.md.modelVariables}
+        self.info = FmuInfo(name, self.md.coSimulation.modelIdentifier, str(path), self.md.guid,
+                            sha256_of(path), self.md.generationTool or "")
+
+    # -- life cycle ------------------------------------------------------------------------
+
+    def instantiate(self) -> None:
+        check_module_cache(self.path)
+        try:
+            self.unzip_dir = _extracted(self.path, self.info.sha256)
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzip_dir,
+                                 modelIdentifier=self.info.model_identifier, instanceName=self.name)
+        except Exception as exc:
+            raise SimulationError(f"{self.name}: cannot load {self.path}: {exc}",
+                                  instance=self.name) from None
+        dll = self.fmu.dll
+        addr = lambda fn: ctypes.cast(getattr(dll, fn), c_void_p).value  # noqa: E731
+        self.get_real = _ARRAY_FN(addr("fmi2GetReal"))
+        self.set_real = _ARRAY_FN(addr("fmi2SetReal"))
+        self.do_step = _DO_STEP_FN(addr("fmi2DoStep"))
+        try:
+            self.fmu.instantiate(callbacks=self.sink.callbacks, loggingOn=True)
+        except Exception:
+            raise SimulationError(f"{self.name}: fmi2Instantiate failed for {self.path}"
+                                  + self._log_suffix(), instance=self.name, function="fmi2Instantiate",
+                                  log_line=self.sink.last_line(self.name)) from None
+        self.component = self.fmu.component
+
+    def _log_suffix(self) -> str:
+        line = self.sink.last_line(self.name)
+        return f"; last log: {line}" if line else ""
+
+    def fail(self, function: str, t: Optional[float], status: int) -> SimulationError:
+        """The error for a non-OK status (and the bookkeeping for the clean-up)."""
+        if status >= _FATAL:
+            self.fatal = True
+        elif status >= _ERROR:
+            self.errored = True
+        label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"illegal status {status}"
+        at = f" at t = {t!r}" if t is not None else ""
+        return SimulationError(f"{self.name}: {function}{at} returned {label}{self._log_suffix()}",
+                               instance=self.name, function=function, time=t, status=label,
+                               log_line=self.sink.last_line(self.name))
+
+    def call(self, function: str, *args: Any) -> None:
+        """A cold-path FMI call through fmpy's function wrapper, status checked."""
+        assert self.fmu is not None
+        try:
+            status = getattr(self.fmu, function)(self.component, *args)
+        except FMICallException as exc:
+            status = exc.status
+        if status != 0:
+            raise self.fail(function, None, status)
+
+    def close(self) -> Optional[SimulationError]:
+        """Terminate and free (nothing after fmi2Fatal); returns the error of a failing terminate."""
+        problem: Optional[SimulationError] = None
+        try:
+            if self.fmu is not None and self.component is not None and not self.fatal:
+                if self.initialized and not self.errored:
+                    try:
+                        status = self.fmu.fmi2Terminate(self.component)
+                    except FMICallException as exc:
+                        status = exc.status
+                    if status != 0:
+                        problem = self.fail("fmi2Terminate", None, status)
+                if not self.fatal:
+                    self.fmu.freeInstance()
+            elif self.fmu is not None and self.component is None:
+                self.fmu.freeLibrary()  # loaded, but fmi2Instantiate failed
+            self.fmu = None
+            self.component = None
+        finally:
+            if self.unzip_dir is not None:
+                _dedupe_sys_path(str(Path(self.unzip_dir, "resources")))
+        return problem
+
+    # -- variables -------------------------------------------------------------------------
+
+    def variable(self, name: str, causality: str, type_: str = "Real") -> Any:
+        """The model variable ``name``, which the contract requires with this causality/type."""
+        var = self.variables.get(name)
+        if var is None or var.causality != causality or var.type != type_:
+            got = "missing" if var is None else f"a {var.causality} {var.type}"
+            raise SimulationError(f"{self.name}: {self.path.name} does not follow the FMI contract: "
+                                  f"{causality} {type_} variable {name!r} is {got} "
+                                  "(rebuild with `python -m runner build`)", instance=self.name)
+        return var
+
+    def names_of(self, causality: str) -> List[str]:
+        return [v.name for v in self.md.modelVariables if v.causality == causality]
+
+    def set_parameters(self, values: Mapping[str, Any]) -> None:
+        """Set parameters by name, typed by the model description (before initialization)."""
+        for name, value in values.items():
+            var = self.variables.get(name)
+            if var is None or var.causality != "parameter":
+                params = self.names_of("parameter")
+                raise UsageError(f"unknown parameter {name!r} of the {self.name} FMU "
+                                 f"({self.info.model_identifier}){P.suggest(name, params)}")
+            vr = (c_uint * 1)(var.valueReference)
+            fn = f"fmi2Set{var.type}"
+            if var.type == "Real":
+                if type(value) not in (int, float) or not math.isfinite(value):
+                    raise UsageError(f"parameter {self.name}.{name}: expected a finite number, got {value!r}")
+                buf: Any = (c_double * 1)(float(value))
+            elif var.type == "Integer":
+                if type(value) is not int:
+                    raise UsageError(f"parameter {self.name}.{name}: expected an integer, got {value!r}")
+                buf = (c_int * 1)(value)
+            elif var.type == "Boolean":
+                if type(value) is not bool:
+                    raise UsageError(f"parameter {self.name}.{name}: expected a boolean, got {value!r}")
+                buf = (c_int * 1)(int(value))
+            elif var.type == "String":
+                if type(value) is not str:
+                    raise UsageError(f"parameter {self.name}.{name}: expected a string, got {value!r}")
+                buf = (c_char_p * 1)(value.encode("utf-8"))
+            else:
+                raise UsageError(f"parameter {self.name}.{name}: unsupported type {var.type}")
+            self.call(fn, vr, 1, buf)
+
+    def read_parameters(self) -> Dict[str, Any]:
+        """Every parameter's current value, by name (what the FMU actually uses)."""
+        assert self.fmu is not None
+        out: Dict[str, Any] = {}
+        for var in self.md.modelVariables:
+            if var.causality != "parameter":
+                continue
+            vr = (c_uint * 1)(var.valueReference)
+            ctype = {"Real": c_double, "Integer": c_int, "Boolean": c_int, "String": c_char_p}.get(var.type)
+            if ctype is None:
+                continue
+            buf = (ctype * 1)()
+            self.call(f"fmi2Get{var.type}", vr, 1, buf)
+            value = buf[0]
+            out[var.name] = (bool(value) if var.type == "Boolean" else
+                             (value or b"").decode("utf-8") if var.type == "String" else value)
+        return out
+
+
+def _check_overrides(target: str, ptype: type, overrides: Mapping[str, Any]) -> Dict[str, Any]:
+    """Reject initial-state names, then validate the values with the core's dataclass."""
+    overrides = dict(overrides)
+    reserved = sorted(set(overrides) & set(INITIAL_STATE_PARAMETERS)) if target == "plant" else []
+    if reserved:
+        raise UsageError(f"plant parameter {reserved[0]!r} is set from the scenario's initial state "
+                         "(phi0_deg ... omega_z0_deg_s), not as an override")
+    for name in overrides:
+        if name not in P.field_types(ptype):
+            raise P.unknown_parameter(name, ptype, f"{target}: ")
+    P.validate(ptype, overrides, f"{target}: ")
+    return overrides
+
+
+def _block(cols: Sequence[int], what: str) -> int:
+    """First column of ``cols``, which must be consecutive (the row layout the loop relies on)."""
+    if list(cols) != list(range(cols[0], cols[0] + len(cols))):
+        raise AssertionError(f"column layout: {what} are not consecutive columns")
+    return cols[0]
+
+
+def _runs(pairs: Sequence[Tuple[int, int]]) -> List[Tuple[int, int, int]]:
+    """(dst, src) index pairs grouped into contiguous (dst, src, length) runs for memmove."""
+    runs: List[Tuple[int, int, int]] = []
+    for dst, src in pairs:
+        if runs and runs[-1][0] + runs[-1][2] == dst and runs[-1][1] + runs[-1][2] == src:
+            d, s, n = runs[-1]
+            runs[-1] = (d, s, n + 1)
+        else:
+            runs.append((dst, src, 1))
+    return runs
+
+
+def simulate(scenario: Scenario, controller: str = "proposed",
+             controller_params: Optional[Mapping[str, Any]] = None,
+             plant_params: Optional[Mapping[str, Any]] = None,
+             algorithm: str = "gauss-seidel",
+             progress: Optional[ProgressCallback] = None,
+             fmu_dir: Optional[Path] = None) -> RunResult:
+    """Co-simulate ``scenario`` with the FMUs; the FMI twin of ``auvtf.closed_loop.simulate``.
+
+    ``progress(done, total)`` is called at most ~100 times (total = steps + 1 rows).
+    Raises UsageError (unknown controller/algorithm/parameter, missing FMU) or SimulationError.
+    """
+    wall_start = _time.perf_counter()
+    if algorithm not in ALGORITHMS:
+        raise UsageError(f"unknown algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    if algorithm == "jacobi":
+        try:
+            step_nanoseconds(scenario.step)
+        except ValueError as exc:
+            raise UsageError(f"jacobi: {exc}") from None
+    spec = controller_spec(P.check_controller(controller))
+    pover = _check_overrides("plant", PlantParams, plant_params or {})
+    cover = _check_overrides("controller", spec.params, controller_params or {})
+    names = tuple(column_names(controller))
+    col = {name: i for i, name in enumerate(names)}
+
+    sink = _LogSink()
+    plant = _Instance(PLANT_INSTANCE, fmu_file(PLANT_MODEL, fmu_dir), sink)
+    ctrl = _Instance(CONTROLLER_INSTANCE, fmu_file(spec.fmu_name, fmu_dir), sink)
+    instances = (plant, ctrl)
+
+    # Value references in column order (plant outputs, controller outputs are contiguous blocks).
+    p_out = [plant.variable(s.name, "output").valueReference for s in plant_model.OUTPUTS]
+    c_out = [ctrl.variable(s.name, "output").valueReference for s in spec.model.outputs_signals]
+    for inst, expected in ((plant, plant_model.OUTPUTS), (ctrl, spec.model.outputs_signals)):
+        extra = sorted(set(inst.names_of("output")) - {s.name for s in expected})
+        if extra:
+            raise SimulationError(f"{inst.name}: {inst.path.name} has outputs the core does not "
+                                  f"declare: {', '.join(extra)} (rebuild the FMUs)", instance=inst.name)
+    p_in_names = [s.name for s in plant_model.INPUTS]
+    p_in = [plant.variable(n, "input").valueReference for n in p_in_names]
+    c_in_names = [s.name for s in controller_model.INPUTS]
+    c_in = [ctrl.variable(n, "input").valueReference for n in c_in_names]
+    for n in INITIAL_STATE_PARAMETERS:
+        plant.variable(n, "parameter")
+
+    # Where the FMUs write (getReal into the row) and the plant reads (setReal from the row).
+    p0 = _block([col[f"plant.{s.name}"] for s in plant_model.OUTPUTS], "plant outputs")
+    c0 = _block([col[f"controller.{s.name}"] for s in spec.model.outputs_signals], "controller outputs")
+    r0 = _block([col[f"runner.{n}"] for n in RUNNER_SIGNALS], "runner signals")
+    p_in0 = _block([col[f"runner.{PLANT_INPUT_SOURCES[n]}"] for n in p_in_names], "plant input sources")
+    # Controller inputs: plant outputs (memmove runs from the row) and four runner values.
+    for n in c_in_names:
+        if n not in CONTROLLER_RUNNER_INPUTS and f"plant.{n}" not in col:
+            raise SimulationError(f"controller input {n!r} is neither a plant output nor a runner signal")
+    c_from_plant = [(i, col[f"plant.{n}"]) for i, n in enumerate(c_in_names) if n not in CONTROLLER_RUNNER_INPUTS]
+    i_th, i_ps, i_ay, i_az = (c_in_names.index(n) for n in CONTROLLER_RUNNER_INPUTS)
+
+    n = scenario.steps
+    ncols = len(names)
+    data = np.zeros((n + 1, ncols), dtype=np.float64)
+    overrides = {"plant": pover, "controller": cover}
+    try:
+        for inst in instances:
+            inst.instantiate()
+        phi, theta, psi = scenario.initial_euler
+        wx, wy, wz = scenario.initial_omega
+        plant.set_parameters(dict(pover, phi0=phi, theta0=theta, psi0=psi,
+                                  omega_x0=wx, omega_y0=wy, omega_z0=wz))
+        ctrl.set_parameters(cover)
+        for inst in instances:
+            inst.call("fmi2SetupExperiment", 0, 0.0, scenario.time(0), 0, 0.0)
+            inst.call("fmi2EnterInitializationMode")
+            inst.call("fmi2ExitInitializationMode")
+            inst.initialized = True
+        parameters = {"plant": plant.read_parameters(), "controller": ctrl.read_parameters()}
+
+        loop_start = _time.perf_counter()
+        _loop(scenario, plant, ctrl, algorithm, data, p_out, c_out, p_in, c_in, p0, c0, r0,
+              p_in0, c_from_plant, (i_th, i_ps, i_ay, i_az),
+              (col["controller.tau_y_cmd"], col["controller.tau_z_cmd"]), progress)
+        loop_time = _time.perf_counter() - loop_start
+    except BaseException:
+        for inst in reversed(instances):
+            inst.close()
+        raise
+    problems = [p for p in (inst.close() for inst in reversed(instances)) if p is not None]
+    if problems:
+        raise problems[0]
+    return RunResult(scenario, controller, algorithm, names, data, parameters, overrides,
+                     {inst.name: inst.info for inst in instances},
+                     _time.perf_counter() - wall_start, loop_time, sink.records())
+
+
+def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str, data: np.ndarray,
+          p_out: List[int], c_out: List[int], p_in: List[int], c_in: List[int],
+          p0: int, c0: int, r0: int, p_in0: int, c_from_plant: Sequence[Tuple[int, int]],
+          c_runner: Tuple[int, int, int, int], cmd_cols: Tuple[int, int],
+          progress: Optional[ProgressCallback]) -> None:
+    """The stepping loop (hot path: locals only, no allocation beyond Python floats)."""
+    n = data.shape[0] - 1
+    ncols = data.shape[1]
+    h = scenario.step
+    time_of, setpoint, saturate, disturbance = (scenario.time, scenario.setpoint, scenario.saturate,
+                                                scenario.disturbance)
+    jacobi = algorithm == "jacobi"
+    if jacobi:
+        step_ns = step_nanoseconds(h)
+        time_of = lambda k: jacobi_time(k, step_ns)  # noqa: E731
+    memmove = ctypes.memmove
+
+    keep = []  # ctypes arrays referenced by address below
+    def array(ctype: Any, values: Sequence[Any]) -> int:
+        arr = (ctype * len(values))(*values)
+        keep.append(arr)
+        return ctypes.addressof(arr)
+
+    pc, cc = plant.component, ctrl.component
+    p_get, p_set, p_step = plant.get_real, plant.set_real, plant.do_step
+    c_get, c_set, c_step = ctrl.get_real, ctrl.set_real, ctrl.do_step
+    p_out_a, n_pout = array(c_uint, p_out), len(p_out)
+    c_out_a, n_cout = array(c_uint, c_out), len(c_out)
+    p_in_a, n_pin = array(c_uint, p_in), len(p_in)
+    c_in_a, n_cin = array(c_uint, c_in), len(c_in)
+    ci = (c_double * n_cin)()
+    keep.append(ci)
+    ci_a = ctypes.addressof(ci)
+    i_th, i_ps, i_ay, i_az = c_runner
+    base = data.ctypes.data
+    rowbytes = 8 * ncols
+    flat = (c_double * data.size).from_address(base)
+    runs = tuple((ci_a + 8 * d, 8 * s, 8 * m) for d, s, m in _runs(c_from_plant))
+    cy, cz = cmd_cols
+    p_off, c_off, pin_off = 8 * p0, 8 * c0, 8 * p_in0
+    r_th, r_ps, r_ay, r_az, r_dx, r_dy, r_dz = (r0 + j for j in range(7))
+
+    if jacobi:
+        # The controller's outputs before its first step drive the plant over [0, h] and [h, 2h].
+        init = (c_double * 2)()
+        st = c_get(cc, array(c_uint, [c_out[cy - c0], c_out[cz - c0]]), 2, ctypes.addressof(init))
+        if st:
+            raise ctrl.fail("fmi2GetReal", time_of(0), st)
+        cmd_y, cmd_z = init[0], init[1]
+        old_y, old_z = cmd_y, cmd_z  # the command of two steps back
+
+    stride = max(1, (n + 1) // 100)
+    next_report = stride - 1
+    ay_prev = az_prev = 0.0
+    for k in range(n + 1):
+        t = time_of(k)
+        hk = time_of(k + 1) - t if jacobi else h
+        row = base + k * rowbytes
+        i = k * ncols
+        flat[i] = t
+        st = p_get(pc, p_out_a, n_pout, row + p_off)
+        if st:
+            raise plant.fail("fmi2GetReal", t, st)
+        for dst, src, size in runs:
+            memmove(dst, row + src, size)
+        theta_d, psi_d = setpoint(t)
+        ci[i_th] = theta_d
+        ci[i_ps] = psi_d
+        ci[i_ay] = ay_prev
+        ci[i_az] = az_prev
+        st = c_set(cc, c_in_a, n_cin, ci_a)
+        if st:
+            raise ctrl.fail("fmi2SetReal", t, st)
+        if jacobi:
+            ay, az = saturate((old_y, old_z))
+        else:
+            st = c_step(cc, t, h, 1)
+            if st:
+                raise ctrl.fail("fmi2DoStep", t, st)
+            st = c_get(cc, c_out_a, n_cout, row + c_off)
+            if st:
+                raise ctrl.fail("fmi2GetReal", t, st)
+            ay, az = saturate((flat[i + cy], flat[i + cz]))
+        dx, dy, dz = disturbance(t)
+        flat[i + r_th] = theta_d
+        flat[i + r_ps] = psi_d
+        flat[i + r_ay] = ay
+        flat[i + r_az] = az
+        flat[i + r_dx] = dx
+        flat[i + r_dy] = dy
+        flat[i + r_dz] = dz
+        if jacobi:
+            st = c_step(cc, t, hk, 1)
+            if st:
+                raise ctrl.fail("fmi2DoStep", t, st)
+        if k < n:
+            st = p_set(pc, p_in_a, n_pin, row + pin_off)
+            if st:
+                raise plant.fail("fmi2SetReal", t, st)
+            st = p_step(pc, t, hk, 1)
+            if st:
+                raise plant.fail("fmi2DoStep", t, st)
+        if jacobi:
+            st = c_get(cc, c_out_a, n_cout, row + c_off)
+            if st:
+                raise ctrl.fail("fmi2GetReal", t, st)
+            old_y, old_z = cmd_y, cmd_z
+            cmd_y, cmd_z = flat[i + cy], flat[i + cz]
+        ay_prev, az_prev = ay, az
+        if progress is not None and k >= next_report:
+            progress(k + 1, n + 1)
+            next_report = k + stride if k + stride < n else n

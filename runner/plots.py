@@ -1,0 +1,408 @@
+"""Figures of a scenario's runs, as the paper shows them (Sec. 4, Figs. 3-16), written as PNG.
+
+Every ``plot_*`` function draws one figure from result columns (``runs`` maps controller name ->
+columns, as returned by ``closed_loop.simulate`` or ``results.read_csv``), writes it atomically
+(a temporary file in the target directory, then ``os.replace``) and returns its path.
+
+Figures are drawn on the Agg canvas directly (``matplotlib.figure.Figure``), not via pyplot: no
+global backend switch, no figure registry, so plotting is safe in any host process. Long series
+are decimated for drawing with a min/max envelope (peaks survive; metrics never use this).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import secrets
+from pathlib import Path
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from PIL import Image
+
+from . import metrics as M
+
+Columns = Mapping[str, np.ndarray]
+Runs = Mapping[str, Columns]
+PathLike = Union[str, Path]
+
+#: Consistent colour and label per controller across all figures.
+CONTROLLER_STYLE: Dict[str, Tuple[str, str]] = {
+    "proposed": ("#d62728", "Proposed"),
+    "comparison1": ("#1f77b4", "Comparison 1"),
+    "comparison2": ("#2ca02c", "Comparison 2"),
+}
+FIGSIZE = (10.0, 6.0)
+DPI = 120
+#: Points per drawn line at most (the figure is ~1200 px wide).
+MAX_POINTS = 4000
+#: Length (s) of the zoom windows on the transients (start and each setpoint change).
+ZOOM_SECONDS = 30.0
+
+
+# --------------------------------------------------------------------------- helpers
+
+def style(controller: str) -> Tuple[str, str]:
+    """(colour, label) of a controller; unknown names get a neutral grey and their own name."""
+    return CONTROLLER_STYLE.get(controller, ("#555555", controller))
+
+
+def decimate(t: np.ndarray, y: np.ndarray, max_points: int = MAX_POINTS) -> Tuple[np.ndarray, np.ndarray]:
+    """At most ~max_points samples of (t, y) keeping each bin's min and max (and both ends)."""
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    n = t.size
+    if n <= max_points or max_points < 4:
+        return t, y
+    bins = max_points // 2
+    size = int(math.ceil(n / bins))
+    padded = np.concatenate([y, np.full(bins * size - n, y[-1])]).reshape(bins, size)
+    base = np.arange(bins) * size
+    idx = np.concatenate([base + np.argmin(padded, axis=1), base + np.argmax(padded, axis=1), [0, n - 1]])
+    idx = np.unique(np.clip(idx, 0, n - 1))
+    return t[idx], y[idx]
+
+
+def _figure(figsize: Tuple[float, float] = FIGSIZE) -> Figure:
+    fig = Figure(figsize=figsize, dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def save_png(fig: Figure, path: PathLike) -> Path:
+    """Write ``fig`` as PNG atomically (temporary file beside ``path``, then os.replace).
+
+    The rendered RGB image is stored with a 256-colour palette: line plots use few colours, so
+    this is visually lossless and makes the files about three times smaller than RGBA.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    image = Image.fromarray(np.asarray(canvas.buffer_rgba())).convert("RGB").quantize(colors=256)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+    try:
+        image.save(tmp, format="PNG", optimize=True)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+def _figure_legend(fig: Figure, ax, ncol: int) -> None:
+    """One legend for a multi-panel figure, under the title (it hides no data)."""
+    handles, labels = ax.get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=ncol, fontsize=9, frameon=False,
+               bbox_to_anchor=(0.5, 0.96))
+
+
+LEGEND_RECT = (0.0, 0.0, 1.0, 0.95)
+
+
+def _setpoint_changes(runs: Runs) -> List[float]:
+    for cols in runs.values():
+        if "runner.theta_d" in cols:
+            return M.setpoint_changes(cols)
+    return []
+
+
+def _mark_changes(ax, changes: Sequence[float]) -> None:
+    for tc in changes:
+        ax.axvline(tc, color="0.5", lw=0.8, ls=":", zorder=0)
+
+
+def _line(ax, cols: Columns, y: np.ndarray, controller: str) -> None:
+    colour, label = style(controller)
+    t, yd = decimate(cols["time"], y)
+    ax.plot(t, yd, color=colour, label=label, lw=1.1)
+
+
+def _title(scenario: str, what: str) -> str:
+    return f"{scenario}: {what}" if scenario else what
+
+
+def _time_axis(ax, cols: Columns) -> None:
+    t = np.asarray(cols["time"])
+    ax.set_xlim(float(t[0]), float(t[-1]))
+    ax.grid(True, alpha=0.3)
+
+
+# --------------------------------------------------------------------------- figures
+
+def plot_attitude_error_components(runs: Runs, path: PathLike, scenario: str = "") -> Path:
+    """Fig. 3/10: components of e = vee(log(R_d^T R)) vs time, one panel each, all controllers."""
+    fig = _figure((10.0, 7.0))
+    axes = fig.subplots(3, 1, sharex=True)
+    changes = _setpoint_changes(runs)
+    for ax, comp in zip(axes, "xyz"):
+        for ctrl, cols in runs.items():
+            _line(ax, cols, np.asarray(cols[f"controller.err_{comp}"]), ctrl)
+        ax.set_ylabel(f"$e_{comp}$ (rad)")
+        _mark_changes(ax, changes)
+        _time_axis(ax, next(iter(runs.values())))
+    axes[-1].set_xlabel("time (s)")
+    _figure_legend(fig, axes[0], 3)
+    fig.suptitle(_title(scenario, r"attitude error components $e = \mathrm{vee}(\log(R_d^\top R))$"))
+    fig.tight_layout(rect=LEGEND_RECT)
+    return save_png(fig, path)
+
+
+def plot_error_norm(runs: Runs, path: PathLike, scenario: str = "") -> Path:
+    """|e| vs time on a log scale, all controllers (shows the residual error of each)."""
+    fig = _figure()
+    ax = fig.subplots()
+    for ctrl, cols in runs.items():
+        _line(ax, cols, np.maximum(M.attitude_error(cols), 1e-6), ctrl)
+    ax.set_yscale("log")
+    _mark_changes(ax, _setpoint_changes(runs))
+    _time_axis(ax, next(iter(runs.values())))
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(r"$|e|$ (rad, log scale)")
+    ax.legend(loc="upper right", ncol=3, fontsize=9)
+    ax.set_title(_title(scenario, "attitude error norm"))
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def plot_pointing_error(runs: Runs, path: PathLike, scenario: str = "") -> Path:
+    """Angle between the body x-axis and its desired direction vs time (deg, log scale)."""
+    fig = _figure()
+    ax = fig.subplots()
+    for ctrl, cols in runs.items():
+        _line(ax, cols, np.maximum(np.degrees(M.pointing_error(cols)), 1e-4), ctrl)
+    ax.set_yscale("log")
+    _mark_changes(ax, _setpoint_changes(runs))
+    _time_axis(ax, next(iter(runs.values())))
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("pointing error (deg, log scale)")
+    ax.legend(loc="upper right", ncol=3, fontsize=9)
+    ax.set_title(_title(scenario, r"pointing error $\angle(R e_1, R_d e_1)$"))
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def plot_torques(runs: Runs, path: PathLike, limit: float, scenario: str = "",
+                 zoom: float = ZOOM_SECONDS) -> Path:
+    """Fig. 4/11: applied torques tau_y, tau_z with the +-limit, whole run plus zooms.
+
+    Columns: the whole run, then the first ``zoom`` seconds and ``zoom`` seconds after each
+    setpoint change (where the paper discusses saturation).
+    """
+    first = next(iter(runs.values()))
+    t = np.asarray(first["time"])
+    t0, t1 = float(t[0]), float(t[-1])
+    windows = [(t0, t1), (t0, min(t0 + zoom, t1))]
+    for tc in _setpoint_changes(runs):
+        windows.append((max(tc - 0.1 * zoom, t0), min(tc + zoom, t1)))
+    ncol = len(windows)
+    fig = _figure((10.0 if ncol <= 2 else 12.0, 6.5))
+    widths = [2.0] + [1.0] * (ncol - 1)
+    axes = fig.subplots(2, ncol, sharey="row", squeeze=False, gridspec_kw={"width_ratios": widths})
+    for row, axis in enumerate("yz"):
+        for col, (a, b) in enumerate(windows):
+            ax = axes[row, col]
+            for ctrl, cols in runs.items():
+                tt = np.asarray(cols["time"])
+                sel = (tt >= a) & (tt <= b)
+                colour, label = style(ctrl)
+                td, yd = decimate(tt[sel], np.asarray(cols[f"runner.tau_{axis}_applied"])[sel])
+                ax.step(td, yd, where="post", color=colour, label=label, lw=1.0)
+            for s in (limit, -limit):
+                ax.axhline(s, color="k", ls="--", lw=0.9)
+            ax.set_xlim(a, b)
+            ax.grid(True, alpha=0.3)
+            if col == 0:
+                ax.set_ylabel(rf"$\tau_{axis}$ applied (N m)")
+            if row == 1:
+                ax.set_xlabel("time (s)")
+            if row == 0:
+                ax.set_title("whole run" if col == 0 else f"zoom {a:.4g}-{b:.4g} s", fontsize=10)
+            if col > 1:
+                _mark_changes(ax, _setpoint_changes(runs))
+    lim_pad = 1.15 * limit
+    axes[0, 0].set_ylim(-lim_pad, lim_pad)
+    axes[1, 0].set_ylim(-lim_pad, lim_pad)
+    _figure_legend(fig, axes[0, 0], 3)
+    fig.suptitle(_title(scenario, rf"applied control torques (dashed: $\pm${limit:g} N m limit)"))
+    fig.tight_layout(rect=LEGEND_RECT)
+    return save_png(fig, path)
+
+
+def plot_normalized_indicators(normalized: Mapping[str, Mapping[str, float]], path: PathLike,
+                               scenario: str = "",
+                               indicators: Sequence[str] = M.PAPER_INDICATORS) -> Path:
+    """Fig. 5/12: J_i / sum_j J_j for ISE, ITSE, CE as grouped bars, one colour per controller."""
+    fig = _figure()
+    ax = fig.subplots()
+    names = list(normalized)
+    x = np.arange(len(indicators))
+    width = 0.8 / max(len(names), 1)
+    for i, ctrl in enumerate(names):
+        colour, label = style(ctrl)
+        vals = [float(normalized[ctrl].get(m, math.nan)) for m in indicators]
+        bars = ax.bar(x + (i - (len(names) - 1) / 2.0) * width, vals, width * 0.95, color=colour, label=label)
+        for bar, v in zip(bars, vals):
+            if math.isfinite(v):
+                ax.text(bar.get_x() + bar.get_width() / 2.0, v + 0.01, f"{v:.3f}", ha="center",
+                        va="bottom", fontsize=8)
+    if names:
+        ax.axhline(1.0 / len(names), color="0.4", ls=":", lw=1.0, label="equal share")
+    ax.set_xticks(x)
+    ax.set_xticklabels([m.upper() for m in indicators])
+    ax.set_ylabel(r"normalized indicator $J_i\,/\,\Sigma_j J_j$ (1)")
+    top = max([float(v) for d in normalized.values() for v in d.values() if math.isfinite(float(v))] + [0.5])
+    ax.set_ylim(0.0, min(1.0, top + 0.12))
+    ax.grid(True, axis="y", alpha=0.3)
+    ax.legend(loc="upper right", fontsize=9)
+    ax.set_title(_title(scenario, "normalized indicators (smaller is better)"))
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def plot_fls_weights(columns: Columns, path: PathLike, scenario: str = "") -> Path:
+    """Fig. 6/13: the ten IT2-FLS weights Theta of the proposed controller vs time."""
+    fig = _figure((10.0, 6.5))
+    axes = fig.subplots(2, 1, sharex=True)
+    cmap = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd"]
+    for ax, axis, what in zip(axes, "yz", ("pitch", "yaw")):
+        i = 1
+        while f"controller.fls_weight_{axis}_{i}" in columns:
+            t, y = decimate(columns["time"], np.asarray(columns[f"controller.fls_weight_{axis}_{i}"]))
+            ax.plot(t, y, color=cmap[(i - 1) % len(cmap)], lw=1.1, label=rf"$\Theta_{{{i},{axis}}}$")
+            i += 1
+        ax.set_ylabel(f"{what} weights (1)")
+        _time_axis(ax, columns)
+        ax.legend(loc="upper right", ncol=5, fontsize=8)
+    _mark_changes(axes[0], M.setpoint_changes(columns))
+    _mark_changes(axes[1], M.setpoint_changes(columns))
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(_title(scenario, "IT2-FLS weights of the proposed controller"))
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def plot_lambda(columns: Columns, path: PathLike, scenario: str = "") -> Path:
+    """Fig. 7/14: the saturation auxiliary state lambda of the proposed controller vs time."""
+    fig = _figure()
+    ax = fig.subplots()
+    for axis, colour in zip("yz", ("#1f77b4", "#ff7f0e")):
+        t, y = decimate(columns["time"], np.asarray(columns[f"controller.lambda_{axis}"]))
+        ax.plot(t, y, color=colour, lw=1.2, label=rf"$\lambda_{axis}$ ({'pitch' if axis == 'y' else 'yaw'})")
+    _mark_changes(ax, M.setpoint_changes(columns))
+    _time_axis(ax, columns)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel(r"$\lambda$ (1)")
+    ax.legend(loc="upper right", fontsize=9)
+    ax.set_title(_title(scenario, r"saturation auxiliary state $\lambda$ of the proposed controller"))
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+def desired_quaternion(theta_d: np.ndarray, psi_d: np.ndarray) -> np.ndarray:
+    """Unit quaternion (scalar first, q0 >= 0) of R_d = Rz(psi_d) Ry(theta_d), shape (n, 4)."""
+    ch, sh = np.cos(np.asarray(theta_d) / 2.0), np.sin(np.asarray(theta_d) / 2.0)
+    cp, sp = np.cos(np.asarray(psi_d) / 2.0), np.sin(np.asarray(psi_d) / 2.0)
+    q = np.stack([cp * ch, -sp * sh, cp * sh, sp * ch], axis=-1)
+    return np.where(q[:, :1] < 0.0, -q, q)
+
+
+def plot_quaternion(runs: Runs, path: PathLike, scenario: str = "") -> Path:
+    """Fig. 8/15: attitude quaternion q0..q3 vs time, all controllers, with the desired one dashed."""
+    fig = _figure((10.0, 7.5))
+    axes = fig.subplots(4, 1, sharex=True)
+    first = next(iter(runs.values()))
+    qd = desired_quaternion(first["runner.theta_d"], first["runner.psi_d"])
+    changes = _setpoint_changes(runs)
+    for i, ax in enumerate(axes):
+        for ctrl, cols in runs.items():
+            _line(ax, cols, np.asarray(cols[f"plant.q{i}"]), ctrl)
+        t, y = decimate(first["time"], qd[:, i])
+        ax.plot(t, y, color="k", ls="--", lw=0.9, label="desired")
+        ax.set_ylabel(f"$q_{i}$ (1)")
+        _mark_changes(ax, changes)
+        _time_axis(ax, first)
+    axes[-1].set_xlabel("time (s)")
+    _figure_legend(fig, axes[0], 4)
+    fig.suptitle(_title(scenario, "attitude quaternion (scalar first, $q_0 \\geq 0$)"))
+    fig.tight_layout(rect=LEGEND_RECT)
+    return save_png(fig, path)
+
+
+def plot_trajectory(runs: Runs, path: PathLike, scenario: str = "") -> Path:
+    """Fig. 9/16: 3-D path (NED, depth z drawn downward) and its vertical-plane view x-z."""
+    fig = _figure((11.0, 5.5))
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    ax2 = fig.add_subplot(1, 2, 2)
+    for ctrl, cols in runs.items():
+        colour, label = style(ctrl)
+        n = np.asarray(cols["time"]).size
+        step = max(1, n // MAX_POINTS)
+        x, y, z = (np.asarray(cols[f"plant.{c}"])[::step] for c in "xyz")
+        ax3.plot(x, y, z, color=colour, lw=1.2, label=label)
+        ax2.plot(x, z, color=colour, lw=1.2, label=label)
+        ax3.scatter([x[0]], [y[0]], [z[0]], color="k", s=12)
+        ax2.plot([x[-1]], [z[-1]], "o", color=colour, ms=4)
+    ax2.plot([0.0], [0.0], "ko", ms=4, label="start")
+    ax3.invert_zaxis()
+    ax3.set_xlabel("x north (m)")
+    ax3.set_ylabel("y east (m)")
+    ax3.set_zlabel("z (m, NED: down +)", labelpad=8)
+    ax3.set_title("3-D path (NED)", fontsize=10)
+    ax2.invert_yaxis()
+    ax2.set_xlabel("x north (m)")
+    ax2.set_ylabel("z (m, NED: positive down; axis drawn downward)")
+    ax2.set_title("vertical plane x-z (dots: end points)", fontsize=10)
+    ax2.grid(True, alpha=0.3)
+    ax2.legend(loc="best", fontsize=8)
+    fig.suptitle(_title(scenario, "trajectory (NED; z < 0 is above the start point)"))
+    fig.tight_layout()
+    return save_png(fig, path)
+
+
+# --------------------------------------------------------------------------- all figures
+
+#: File stem -> what the figure shows (the paper's figure numbers for scenario 1 / 2).
+FIGURES: Dict[str, str] = {
+    "attitude_error": "attitude error components (Fig. 3/10)",
+    "error_norm": "attitude error norm, log scale",
+    "pointing_error": "pointing error of the body x-axis, log scale",
+    "torques": "applied control torques with limits (Fig. 4/11)",
+    "indicators": "normalized ISE, ITSE, CE (Fig. 5/12)",
+    "fls_weights": "IT2-FLS weights of the proposed controller (Fig. 6/13)",
+    "lambda": "saturation auxiliary state lambda (Fig. 7/14)",
+    "quaternion": "attitude quaternion (Fig. 8/15)",
+    "trajectory": "3-D diving trajectory (Fig. 9/16)",
+}
+
+
+def plot_scenario(runs: Runs, out_dir: PathLike, scenario: str, limit: float,
+                  normalized: Optional[Mapping[str, Mapping[str, float]]] = None,
+                  proposed: str = "proposed") -> Dict[str, Path]:
+    """Every figure of one scenario into ``out_dir`` as ``<scenario>_<stem>.png``; stem -> path.
+
+    ``normalized`` defaults to the normalized ISE/ITSE/CE of ``runs``; the proposed controller's
+    own figures (FLS weights, lambda) are drawn only if ``runs`` has it.
+    """
+    out = Path(out_dir)
+    if normalized is None:
+        raw = {c: M.compute_metrics(cols, limit).as_dict() for c, cols in runs.items()}
+        normalized = M.normalize(raw, M.PAPER_INDICATORS)
+
+    def p(stem: str) -> Path:
+        return out / f"{scenario}_{stem}.png"
+
+    paths: Dict[str, Path] = {
+        "attitude_error": plot_attitude_error_components(runs, p("attitude_error"), scenario),
+        "error_norm": plot_error_norm(runs, p("error_norm"), scenario),
+        "pointing_error": plot_pointing_error(runs, p("pointing_error"), scenario),
+        "torques": plot_torques(runs, p("torques"), limit, scenario),
+        "indicators": plot_normalized_indicators(normalized, p("indicators"), scenario),
+    }
+    if proposed in runs:
+        paths["fls_weights"] = plot_fls_weights(runs[proposed], p("fls_weights"), scenario)
+        paths["lambda"] = plot_lambda(runs[proposed], p("lambda"), scenario)
+    paths["quaternion"] = plot_quaternion(runs, p("quaternion"), scenario)
+    paths["trajectory"] = plot_trajectory(runs, p("trajectory"), scenario)
+    return paths

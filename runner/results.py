@@ -1,0 +1,207 @@
+"""Result files: ``<out>/<scenario>/<controller>.csv`` and ``<controller>.json``, written atomically.
+
+CSV: a header line with the column names (``time`` first, then ``plant.*``, ``controller.*``,
+``runner.*``, the order of ``auvtf.closed_loop.column_names``), then one line per communication
+point; values are written with ``repr`` (shortest text that reads back to the identical double),
+so a write/read round trip is exact.
+
+JSON beside it: the scenario (as a dict, angles in rad as in ``auvtf.scenario.Scenario``), the
+parameters the FMUs actually used (read back after initialization) and the overrides that were
+requested, the FMUs (path, GUID, SHA-256), package versions, algorithm, steps, wall time and the
+FMUs' log messages.
+
+Atomicity: each file is written to a temporary file in the target directory, flushed and fsynced,
+and only then renamed over the final name (``os.replace``); the CSV and the JSON are both fully
+written before either is renamed. A crash leaves either the previous files or the new ones, never
+a half-written file under a final name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import importlib.metadata
+import json
+import os
+import platform
+import secrets
+from pathlib import Path
+from typing import IO, Any, Dict, Iterable, List, Mapping, Sequence, Tuple
+
+import numpy as np
+
+from .errors import ResultFileError
+from .master import RunResult
+
+FORMAT_VERSION = 1
+
+
+def result_paths(out_dir: Path | str, scenario: str, controller: str) -> Tuple[Path, Path]:
+    """(csv, json) paths of a run: ``<out>/<scenario>/<controller>.csv`` / ``.json``."""
+    d = Path(out_dir) / scenario
+    return d / f"{controller}.csv", d / f"{controller}.json"
+
+
+def package_versions() -> Dict[str, str]:
+    """Versions of what produced a result (auvtf, fmpy, pythonfmu, numpy, python)."""
+    import auvtf
+    import fmpy
+
+    def dist(name: str) -> str:
+        try:
+            return importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            return "not installed"
+
+    # pythonfmu by metadata: importing it in a host that runs pythonfmu FMUs is not neutral.
+    return {"auvtf": auvtf.__version__, "fmpy": fmpy.__version__, "pythonfmu": dist("pythonfmu"),
+            "numpy": np.__version__, "python": platform.python_version()}
+
+
+def metadata(result: RunResult, csv_name: str) -> Dict[str, Any]:
+    """The JSON document describing a run."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "csv": csv_name,
+        "scenario": dataclasses.asdict(result.scenario),
+        "controller": result.controller,
+        "algorithm": result.algorithm,
+        "steps": result.steps,
+        "rows": result.steps + 1,
+        "columns": list(result.names),
+        "parameters": result.parameters,
+        "overrides": result.overrides,
+        "fmus": {name: dataclasses.asdict(info) for name, info in result.fmus.items()},
+        "versions": package_versions(),
+        "wall_time_s": result.wall_time,
+        "loop_time_s": result.loop_time,
+        "log": [dataclasses.asdict(rec) for rec in result.log],
+    }
+
+
+def _write_csv_rows(f: IO[str], names: Sequence[str], rows: Iterable[Sequence[float]]) -> None:
+    f.write(",".join(names) + "\n")
+    for row in rows:
+        f.write(",".join(map(repr, row)) + "\n")
+
+
+class _AtomicFile:
+    """A temporary file beside ``path``; ``commit()`` renames it over ``path``, ``discard()`` removes it."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        # os.open with 0o666 (not mkstemp's 0o600): the final file gets the usual umask mode.
+        self.tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
+        fd = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        self.file = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
+
+    def finish(self) -> None:
+        """Flush the data to disk (before any rename)."""
+        self.file.flush()
+        os.fsync(self.file.fileno())
+        self.file.close()
+
+    def commit(self) -> None:
+        os.replace(self.tmp, self.path)
+
+    def discard(self) -> None:
+        if not self.file.closed:
+            self.file.close()
+        self.tmp.unlink(missing_ok=True)
+
+
+def write_files(contents: Mapping[Path, Any]) -> None:
+    """Write several files atomically: ``contents`` maps path -> writer(file) callable.
+
+    All temporary files are completed before the first rename; on any error every temporary
+    file is removed and no final file is touched.
+    """
+    pending: List[_AtomicFile] = []
+    try:
+        for path, writer in contents.items():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            af = _AtomicFile(path)
+            pending.append(af)
+            writer(af.file)
+            af.finish()
+        for af in pending:
+            af.commit()
+    finally:
+        for af in pending:
+            af.discard()
+
+
+def write_csv(path: Path | str, names: Sequence[str], data: np.ndarray) -> None:
+    """Write one CSV atomically (``names`` header, then the rows of ``data``)."""
+    write_files({Path(path): lambda f: _write_csv_rows(f, names, data.tolist())})
+
+
+def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
+    """Write a run's CSV and JSON atomically; returns their paths."""
+    csv_path, json_path = result_paths(out_dir, result.scenario.name, result.controller)
+    meta = metadata(result, csv_path.name)
+    text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
+    write_files({
+        csv_path: lambda f: _write_csv_rows(f, result.names, result.data.tolist()),
+        json_path: lambda f: f.write(text),
+    })
+    return csv_path, json_path
+
+
+def read_csv(path: Path | str) -> Dict[str, np.ndarray]:
+    """Read a result CSV into column name -> float array (``time`` first).
+
+    Raises ResultFileError naming the file and line for a missing or unreadable file, an empty
+    file, a header that does not start with ``time``, duplicate or empty column names, a row with the wrong number of fields or a value that
+    is not a number.
+    """
+    path = Path(path)
+    try:
+        f = open(path, "r", encoding="utf-8", newline="")
+    except OSError as exc:
+        raise ResultFileError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    with f:
+        try:
+            header = f.readline()
+            if not header.strip():
+                raise ResultFileError(f"{path}: empty file (no header line)")
+            names = header.rstrip("\r\n").split(",")
+            if any(not n for n in names):
+                raise ResultFileError(f"{path}: line 1: empty column name in the header")
+            if names[0] != "time":
+                raise ResultFileError(f"{path}: line 1: the first column must be 'time', got {names[0]!r}")
+            dup = sorted({n for n in names if names.count(n) > 1})
+            if dup:
+                raise ResultFileError(f"{path}: line 1: duplicate column {dup[0]!r}")
+            ncols = len(names)
+            values: List[float] = []
+            rows = 0
+            for lineno, line in enumerate(f, start=2):
+                line = line.rstrip("\r\n")
+                if not line:
+                    raise ResultFileError(f"{path}: line {lineno}: empty line")
+                fields = line.split(",")
+                if len(fields) != ncols:
+                    raise ResultFileError(f"{path}: line {lineno}: {len(fields)} fields, "
+                                          f"expected {ncols} (truncated or malformed file)")
+                try:
+                    values.extend(map(float, fields))
+                except ValueError:
+                    bad = next(x for x in fields if not _is_float(x))
+                    raise ResultFileError(f"{path}: line {lineno}: {bad!r} is not a number") from None
+                rows += 1
+        except UnicodeDecodeError as exc:
+            raise ResultFileError(f"{path}: not a text (UTF-8) file: {exc.reason}") from None
+    if rows == 0:
+        raise ResultFileError(f"{path}: no data rows")
+    data = np.array(values, dtype=np.float64).reshape(rows, ncols)
+    return {name: data[:, i].copy() for i, name in enumerate(names)}
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
