@@ -7,3 +7,10 @@ ROOT = Path(__file__).resolve().parents[1]
 for p in (ROOT / "fmu_src", ROOT):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
+
+
+def pytest_sessionstart(session):
+    """Bring build/fmu up to date once (incremental): the FMU tests run the current sources."""
+    from build_fmu import build_all
+
+    build_all(log=None)

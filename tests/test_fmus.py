@@ -27,7 +27,7 @@ UNITS = {"rad", "rad/s", "N.m", "m", "m/s", "s", "1", "1/s", "kg.m2", "N.s", "N.
 
 @pytest.fixture(scope="session")
 def fmus():
-    paths = build_all(log=None) if "log" in build_all.__code__.co_varnames else build_all()
+    paths = build_all(log=None)
     return {p.stem: p for p in paths}
 
 

@@ -146,3 +146,30 @@ def test_invalid_parameters_are_named():
         Remus100Attitude(PlantParams(roll_mode="spinning"), initial_state())
     with pytest.raises(ValueError, match="u0"):
         Remus100Attitude(PlantParams(u0=math.nan), initial_state())
+
+
+@pytest.mark.parametrize("roll_mode", ["locked", "free"])
+def test_rate_function_moments_equal_hydro_moments(roll_mode):
+    """The hot-path closure writes the moments out; they must be hydro_moments exactly."""
+    from auvtf.plant import rate_function
+    params = PlantParams(roll_mode=roll_mode)
+    f = rate_function(params)
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        quat = rng.normal(size=4)
+        quat /= np.linalg.norm(quat)
+        omega = rng.normal(scale=0.3, size=3)
+        if roll_mode == "locked":
+            omega[0] = 0.0
+        tau = rng.normal(size=3)
+        d = f(*quat, *omega, *tau)
+        g = so3.matrix_from_quat(tuple(quat))[2]
+        m = hydro_moments(params, tuple(omega), g)
+        j = (params.Jx, params.Jy, params.Jz)
+        expected = [(m[i] + tau[i]) / j[i] for i in range(3)]
+        if roll_mode == "locked":
+            expected[0] = 0.0
+        assert np.allclose(d[4:7], expected, rtol=1e-13, atol=1e-15)
+        # Kinematics: q_dot = 0.5 q (x) (0, omega), position rate = u0 R e1.
+        r = np.array(so3.matrix_from_quat(tuple(quat)))
+        assert np.allclose(d[7:10], params.u0 * r[:, 0], atol=1e-15)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from typing import Sequence, Tuple
+from typing import Callable, Sequence, Tuple
 
 from . import so3
 from .signals import Signal, check_finite, check_range, param
@@ -95,53 +95,79 @@ def initial_state(phi: float = 0.0, theta: float = 0.0, psi: float = 0.0,
     return PlantState(q, w, position)
 
 
+RateFunction = Callable[..., Tuple[float, ...]]
+
+
+def rate_function(params: PlantParams) -> RateFunction:
+    """The plant's ODE right-hand side as a closure over the parameters.
+
+    ``f(q0, q1, q2, q3, p, q, r, tau_x, tau_y, tau_z)`` returns the derivative of the 10-vector
+    (q0..q3, p, q, r, x, y, z), with tau the total body torque (control plus disturbance). The
+    moments are those of ``hydro_moments``, written out here because this is the plant's hot loop
+    (a test checks the two against each other); with roll locked, p_dot = 0.
+    """
+    inv_jx, inv_jy, inv_jz = 1.0 / params.Jx, 1.0 / params.Jy, 1.0 / params.Jz
+    u0, zgw = params.u0, params.zgW
+    k_pp, m_qq, n_rr = params.K_pp, params.M_qq, params.N_rr
+    m_q, n_r = params.M_uq * params.u0, params.N_ur * params.u0
+    c = params.rigid_coriolis + params.M_rp
+    locked = params.roll_mode == "locked"
+
+    def f(q0: float, q1: float, q2: float, q3: float, p: float, q: float, r: float,
+          tx: float, ty: float, tz: float) -> Tuple[float, ...]:
+        gx = 2.0 * (q1 * q3 - q0 * q2)     # g = R^T e3, third row of R
+        gy = 2.0 * (q2 * q3 + q0 * q1)
+        dp = 0.0 if locked else (k_pp * p * abs(p) - zgw * gy + tx) * inv_jx
+        return (
+            0.5 * (-q1 * p - q2 * q - q3 * r),
+            0.5 * (q0 * p + q2 * r - q3 * q),
+            0.5 * (q0 * q - q1 * r + q3 * p),
+            0.5 * (q0 * r + q1 * q - q2 * p),
+            dp,
+            (c * p * r + m_qq * q * abs(q) + m_q * q + zgw * gx + ty) * inv_jy,
+            (-c * p * q + n_rr * r * abs(r) + n_r * r + tz) * inv_jz,
+            u0 * (1.0 - 2.0 * (q2 * q2 + q3 * q3)),   # p_dot = R nu, nu = (u0, 0, 0)
+            u0 * 2.0 * (q1 * q2 + q0 * q3),
+            u0 * gx,
+        )
+
+    return f
+
+
 def derivative(params: PlantParams, state: Sequence[float], tau: Vec3) -> Tuple[float, ...]:
-    """Time derivative of the 10-vector (q0..q3, p, q, r, x, y, z) with total body torque tau.
+    """Time derivative of the 10-vector (q0..q3, p, q, r, x, y, z) (for external integrators)."""
+    return rate_function(params)(*state[:7], *tau)
 
-    ``tau`` is control plus disturbance (roll, pitch, yaw). With roll locked, p stays 0.
+
+def rk4_steps(f: RateFunction, y: Sequence[float], tau: Vec3, h: float, n: int) -> Tuple[float, ...]:
+    """n classic Runge-Kutta 4 steps of size h, the quaternion renormalized after each.
+
+    Unrolled on plain floats: this loop is most of the cost of a co-simulation step.
     """
-    q0, q1, q2, q3, p, q, r = state[0], state[1], state[2], state[3], state[4], state[5], state[6]
-    # Third row of R (gravity direction in body axes) and first column (forward axis in NED).
-    gx = 2.0 * (q1 * q3 - q0 * q2)
-    gy = 2.0 * (q2 * q3 + q0 * q1)
-    mx, my, mz = hydro_moments(params, (p, q, r), (gx, gy, 0.0))
-    if params.roll_mode == "locked":
-        dp = 0.0
-    else:
-        dp = (mx + tau[0]) / params.Jx
-    dq = (my + tau[1]) / params.Jy
-    dr = (mz + tau[2]) / params.Jz
-    u0 = params.u0
-    return (
-        0.5 * (-q1 * p - q2 * q - q3 * r),
-        0.5 * (q0 * p + q2 * r - q3 * q),
-        0.5 * (q0 * q - q1 * r + q3 * p),
-        0.5 * (q0 * r + q1 * q - q2 * p),
-        dp, dq, dr,
-        u0 * (1.0 - 2.0 * (q2 * q2 + q3 * q3)),
-        u0 * 2.0 * (q1 * q2 + q0 * q3),
-        u0 * 2.0 * (q1 * q3 - q0 * q2),
-    )
-
-
-def rk4_step(params: PlantParams, y: Tuple[float, ...], tau: Vec3, h: float) -> Tuple[float, ...]:
-    """One classic Runge-Kutta 4 step of ``derivative``, quaternion renormalized afterwards.
-
-    Written with list arithmetic instead of generator expressions: this is the plant's hot loop.
-    """
-    hh = 0.5 * h
-    k1 = derivative(params, y, tau)
-    k2 = derivative(params, [a + hh * b for a, b in zip(y, k1)], tau)
-    k3 = derivative(params, [a + hh * b for a, b in zip(y, k2)], tau)
-    k4 = derivative(params, [a + h * b for a, b in zip(y, k3)], tau)
-    h6 = h / 6.0
-    out = [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4)]
-    n = 1.0 / math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2] + out[3] * out[3])
-    out[0] *= n
-    out[1] *= n
-    out[2] *= n
-    out[3] *= n
-    return tuple(out)
+    tx, ty, tz = tau
+    hh, h6 = 0.5 * h, h / 6.0
+    q0, q1, q2, q3, p, q, r, x, y_, z = y
+    for _ in range(n):
+        a = f(q0, q1, q2, q3, p, q, r, tx, ty, tz)
+        b = f(q0 + hh * a[0], q1 + hh * a[1], q2 + hh * a[2], q3 + hh * a[3],
+              p + hh * a[4], q + hh * a[5], r + hh * a[6], tx, ty, tz)
+        c = f(q0 + hh * b[0], q1 + hh * b[1], q2 + hh * b[2], q3 + hh * b[3],
+              p + hh * b[4], q + hh * b[5], r + hh * b[6], tx, ty, tz)
+        d = f(q0 + h * c[0], q1 + h * c[1], q2 + h * c[2], q3 + h * c[3],
+              p + h * c[4], q + h * c[5], r + h * c[6], tx, ty, tz)
+        q0 += h6 * (a[0] + 2.0 * (b[0] + c[0]) + d[0])
+        q1 += h6 * (a[1] + 2.0 * (b[1] + c[1]) + d[1])
+        q2 += h6 * (a[2] + 2.0 * (b[2] + c[2]) + d[2])
+        q3 += h6 * (a[3] + 2.0 * (b[3] + c[3]) + d[3])
+        p += h6 * (a[4] + 2.0 * (b[4] + c[4]) + d[4])
+        q += h6 * (a[5] + 2.0 * (b[5] + c[5]) + d[5])
+        r += h6 * (a[6] + 2.0 * (b[6] + c[6]) + d[6])
+        x += h6 * (a[7] + 2.0 * (b[7] + c[7]) + d[7])
+        y_ += h6 * (a[8] + 2.0 * (b[8] + c[8]) + d[8])
+        z += h6 * (a[9] + 2.0 * (b[9] + c[9]) + d[9])
+        s = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        q0, q1, q2, q3 = q0 * s, q1 * s, q2 * s, q3 * s
+    return (q0, q1, q2, q3, p, q, r, x, y_, z)
 
 
 class Remus100Attitude:
@@ -154,6 +180,7 @@ class Remus100Attitude:
     def __init__(self, params: PlantParams, state: PlantState) -> None:
         params.validate()
         self.params = params
+        self._rates = rate_function(params)
         if params.roll_mode == "locked":
             state = replace(state, omega=(0.0, state.omega[1], state.omega[2]))
         self._y: Tuple[float, ...] = tuple(state.quat) + tuple(state.omega) + tuple(state.position)
@@ -175,12 +202,7 @@ class Remus100Attitude:
         """Advance by h with control (pitch, yaw) and disturbance (roll, pitch, yaw) torques held."""
         tau = (tau_disturbance[0], tau_control[0] + tau_disturbance[1], tau_control[1] + tau_disturbance[2])
         n = self.internal_steps(h)
-        dt = h / n
-        y = self._y
-        params = self.params
-        for _ in range(n):
-            y = rk4_step(params, y, tau, dt)
-        self._y = y
+        self._y = rk4_steps(self._rates, self._y, tau, h / n, n)
 
     def outputs(self) -> "PlantOutputs":
         """The measured signals of the contract (rotation, quaternion with q0 >= 0, rates, ...)."""
