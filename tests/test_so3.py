@@ -126,3 +126,13 @@ def test_solve3_and_orthonormality_error():
 def test_logm_agrees_for_generic_rotation():
     r = so3.exp((0.4, -1.1, 0.7))
     assert np.allclose(so3.hat(so3.log(r)), np.real(logm(np.array(r))), atol=1e-12)
+
+
+def test_matrix_products_match_numpy():
+    a = tuple(map(tuple, RNG.normal(size=(3, 3))))
+    b = tuple(map(tuple, RNG.normal(size=(3, 3))))
+    assert np.allclose(so3.matmul(a, b), np.array(a) @ np.array(b), atol=1e-14)
+    assert np.allclose(so3.matmul_tn(a, b), np.array(a).T @ np.array(b), atol=1e-14)
+    assert np.allclose(so3.matmul_nt(a, b), np.array(a) @ np.array(b).T, atol=1e-14)
+    assert np.allclose(so3.matvec(a, b[0]), np.array(a) @ np.array(b[0]), atol=1e-14)
+    assert np.allclose(so3.matvec_t(a, b[0]), np.array(a).T @ np.array(b[0]), atol=1e-14)

@@ -58,7 +58,7 @@ class TransverseKinematics:
     def error(self, r_e: Mat3, alpha: float, rho_prev: Optional[Vec3] = None) -> Tuple[Vec3, Mat3]:
         """(rho, G) for the attitude error R_e and the virtual state alpha."""
         g = so3.matmul_tn(self._f_d, transverse_rotation(alpha, self.eps))
-        z = so3.matmul(r_e, so3.transpose(g))
+        z = so3.matmul_nt(r_e, g)
         return so3.log(z, rho_prev), g
 
     def jacobian(self, g: Mat3, alpha: float) -> Mat3:
