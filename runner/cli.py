@@ -5,6 +5,7 @@
                  [--algorithm gauss-seidel|jacobi] [--progress|--no-progress]
                  [--fmu-dir DIR] [--no-build]
     info [--fmu-dir DIR]
+    validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
 
 Exit status: 0 success, 2 user error (``UsageError``: one line ``error: ...`` on stderr, no
 traceback), 1 simulation or build failure. Each sub-command is one entry of ``COMMANDS`` (a
@@ -20,7 +21,7 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
 
 from .errors import BuildFailed, RunnerError, UsageError
 
@@ -137,17 +138,24 @@ def _check_writable(directory: Path) -> None:
         raise UsageError(f"cannot write the results under {directory}: {probe} is not a writable directory")
 
 
-def _overrides(spec: Any, controller: str, sets: Sequence[str]) -> Dict[str, Dict[str, Any]]:
-    """The scenario file's parameter overrides with --set on top, validated (before any build)."""
+def _set_overrides(controller: str, sets: Sequence[str],
+                   base: Optional[Mapping[str, Mapping[str, Any]]] = None) -> Dict[str, Dict[str, Any]]:
+    """``base`` overrides (plant/controller) with --set on top, validated (before any build)."""
     from .params import params_type, parse_assignment, validate
-    overrides: Dict[str, Dict[str, Any]] = {"plant": spec.plant_overrides(),
-                                            "controller": spec.controller_overrides(controller)}
+    overrides: Dict[str, Dict[str, Any]] = {"plant": dict(base["plant"]) if base else {},
+                                            "controller": dict(base["controller"]) if base else {}}
     for text in sets:
         target, name, value = parse_assignment(text, controller)
         overrides[target][name] = value
     for target, values in overrides.items():
         validate(params_type(target, controller), values, f"{target}: ")
     return overrides
+
+
+def _overrides(spec: Any, controller: str, sets: Sequence[str]) -> Dict[str, Dict[str, Any]]:
+    """The scenario file's parameter overrides with --set on top, validated (before any build)."""
+    return _set_overrides(controller, sets, {"plant": spec.plant_overrides(),
+                                             "controller": spec.controller_overrides(controller)})
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -239,6 +247,77 @@ def _cmd_export_osp(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- compare
+
+def _setup_compare(p: argparse.ArgumentParser) -> None:
+    from auvtf.registry import CONTROLLERS
+    p.add_argument("--out", default="results", metavar="DIR",
+                   help="output directory: runs in DIR/<scenario>/, metrics.csv|json, figures/, "
+                        "report.md (default: results)")
+    p.add_argument("--scenario", action="append", default=None, metavar="SCENARIO", dest="scenarios",
+                   help="scenario to include (repeatable; default: scenario1 and scenario2)")
+    p.add_argument("--controller", action="append", default=None, choices=list(CONTROLLERS),
+                   dest="controllers", help="controller to include (repeatable; default: all three)")
+    p.add_argument("--set", action="append", default=[], metavar="WHO.NAME=VALUE", dest="sets",
+                   help="override: plant.NAME=V (every run) or <controller>.NAME=V, e.g. proposed.eps=0.05")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1, metavar="N",
+                   help="worker processes (default: the number of cores)")
+    p.add_argument("--stop-time", type=float, default=None, metavar="T",
+                   help="shorten every scenario to T seconds (quick checks)")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true", default=None,
+                   help="show the progress line even if stderr is not a terminal")
+    g.add_argument("--no-progress", action="store_false", dest="progress", help="never show it")
+    _add_fmu_dir(p)
+    p.add_argument("--no-build", action="store_true",
+                   help="use the FMUs as they are (do not rebuild stale or missing ones)")
+
+
+def _compare_sets(controller: str, sets: Sequence[str]) -> List[str]:
+    """The --set items of one controller's runs, in ``run``'s syntax."""
+    from auvtf.registry import CONTROLLERS
+    out = []
+    for text in sets:
+        who, dot, rest = text.partition(".")
+        if not dot or (who != "plant" and who not in CONTROLLERS):
+            raise UsageError(f"--set {text}: compare needs plant.NAME=VALUE or <controller>.NAME=VALUE "
+                             f"with a controller of {', '.join(CONTROLLERS)}")
+        if who == "plant":
+            out.append(text)
+        elif who == controller:
+            out.append(f"controller.{rest}")
+    return out
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from . import compare, scenarios
+    from auvtf.registry import CONTROLLERS
+
+    if args.jobs < 1:
+        raise UsageError(f"--jobs {args.jobs}: must be >= 1")
+    if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
+        raise UsageError(f"--stop-time {args.stop_time}: must be > 0")
+    out = Path(args.out)
+    compare.check_output_dir(out)
+    specs = [scenarios.load(name) for name in (args.scenarios or compare.PAPER_SCENARIOS)]
+    controllers = args.controllers or list(CONTROLLERS)
+    overrides = {}
+    for c in controllers:
+        sets = _compare_sets(c, args.sets)
+        for spec in specs:
+            _overrides(spec, c, sets)          # validate each scenario's file overrides with --set
+        overrides[c] = _set_overrides(c, sets)
+    fmu_dir = _fmu_dir(args)
+    if not args.no_build:
+        build_fmus(fmu_dir, log=_build_log)
+    show = args.progress if args.progress is not None else sys.stderr.isatty()
+    try:
+        compare.compare(out, specs, controllers, overrides, args.jobs, show, fmu_dir, args.stop_time)
+    except OSError as exc:
+        raise UsageError(f"cannot write the results under {out}: {exc}") from None
+    return 0
+
+
 # --------------------------------------------------------------------------- info
 
 def _setup_info(p: argparse.ArgumentParser) -> None:
@@ -290,12 +369,49 @@ def _cmd_info(args: argparse.Namespace) -> int:
     return 0
 
 
+# --------------------------------------------------------------------------- validate
+
+def _tolerance(text: str) -> float:
+    """argparse type of --rtol/--atol: a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+def _setup_validate(p: argparse.ArgumentParser) -> None:
+    from .validate import DEFAULT_ATOL, DEFAULT_RTOL
+    p.add_argument("result", metavar="RESULT.csv", help="result CSV to check (e.g. written by `run`)")
+    p.add_argument("--reference", required=True, metavar="REF.csv",
+                   help="reference CSV (e.g. tests/reference/<scenario>/<controller>/<FMU>_ref.csv); "
+                        "compared at each of its time points")
+    p.add_argument("--rtol", type=_tolerance, default=DEFAULT_RTOL, metavar="R",
+                   help=f"relative tolerance (default: {DEFAULT_RTOL:g})")
+    p.add_argument("--atol", type=_tolerance, default=DEFAULT_ATOL, metavar="A",
+                   help=f"absolute tolerance, in each signal's unit (default: {DEFAULT_ATOL:g}); a point "
+                        "passes if |result - reference| <= atol + rtol |reference|")
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from .validate import format_report, validate_files
+    outcome = validate_files(args.result, args.reference, args.rtol, args.atol)
+    print("\n".join(format_report(outcome)))
+    return 0 if outcome.passed else 1
+
+
 COMMANDS: Dict[str, Command] = {
     "build": Command("build the FMUs (only those whose sources changed)", _setup_build, _cmd_build),
     "run": Command("run one co-simulation and write its CSV and JSON", _setup_run, _cmd_run),
+    "compare": Command("the paper's study: both scenarios x three controllers, metrics, figures, report",
+                       _setup_compare, _cmd_compare),
     "export-osp": Command("write a self-contained libcosim (OSP) system of a scenario",
                           _setup_export_osp, _cmd_export_osp),
     "info": Command("list bundled scenarios, controllers and the FMUs' variables", _setup_info, _cmd_info),
+    "validate": Command("compare a result CSV with a reference, strictly, at the reference's time points",
+                        _setup_validate, _cmd_validate),
 }
 
 

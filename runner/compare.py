@@ -1,0 +1,203 @@
+"""The main job: the paper's study (Sec. 4), both scenarios x all three controllers, through FMUs.
+
+``python -m runner compare [--out DIR]`` runs every (scenario, controller) co-simulation in
+parallel worker processes (one per core), writes each run's CSV/JSON, then computes the
+metrics, the figures and ``report.md`` in the parent. A single progress line on stderr counts
+the simulated steps of all runs together.
+
+Workers are separate processes because pythonfmu FMUs run inside the host's interpreter (one
+GIL): processes are the only way to use both cores. The parent loads no FMU before forking.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from auvtf.registry import CONTROLLERS
+from auvtf.scenario import Scenario
+
+from .errors import RunnerError, UsageError
+
+PAPER_SCENARIOS = ("scenario1", "scenario2")
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One co-simulation of the study."""
+
+    index: int
+    scenario: Scenario
+    controller: str
+    controller_params: Dict[str, Any]
+    plant_params: Dict[str, Any]
+    out_dir: Path
+    fmu_dir: Optional[Path]
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a worker hands back: the columns (for metrics/figures) and where the files are."""
+
+    scenario: str
+    controller: str
+    names: Tuple[str, ...]
+    data: np.ndarray
+    parameters: Dict[str, Dict[str, Any]]
+    csv_path: Path
+    json_path: Path
+    wall_time: float
+
+
+_PROGRESS: Optional["mp.Queue[Tuple[int, int, int]]"] = None
+
+
+def _init_worker(progress: "mp.Queue[Tuple[int, int, int]]") -> None:
+    global _PROGRESS
+    _PROGRESS = progress
+
+
+def _run(task: RunTask) -> RunOutcome:
+    """Worker: one co-simulation, written to disk, returned as columns."""
+    from . import master, results
+
+    def report(done: int, total: int) -> None:
+        if _PROGRESS is not None:
+            _PROGRESS.put((task.index, done, total))
+
+    result = master.simulate(task.scenario, task.controller, task.controller_params,
+                             task.plant_params, "gauss-seidel", report, task.fmu_dir)
+    csv_path, json_path = results.write_result(result, task.out_dir)
+    return RunOutcome(task.scenario.name, task.controller, tuple(result.names), result.data,
+                      result.parameters, csv_path, json_path, result.wall_time)
+
+
+def check_output_dir(out: Path) -> None:
+    """Fail before any work if ``out`` cannot hold the results (UsageError, exit 2)."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    probe = out
+    while not probe.exists():
+        if probe == probe.parent:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise UsageError(f"--out {out}: {probe} is not a directory")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: {probe} is not writable")
+
+
+def _progress_line(done: Sequence[int], total: Sequence[int], finished: int, runs: int) -> str:
+    d, n = sum(done), max(sum(total), 1)
+    width = 30
+    fill = int(width * d / n)
+    return f"compare [{'#' * fill}{'-' * (width - fill)}] {100.0 * d / n:5.1f}%  {finished}/{runs} runs"
+
+
+def run_study(tasks: Sequence[RunTask], jobs: int, show_progress: bool) -> List[RunOutcome]:
+    """Run the tasks on ``jobs`` worker processes, with one combined progress line."""
+    ctx = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context()
+    progress: "mp.Queue[Tuple[int, int, int]]" = ctx.Queue()
+    done = [0] * len(tasks)
+    total = [t.scenario.steps + 1 for t in tasks]
+    outcomes: List[RunOutcome] = []
+    shown = ""
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                             initargs=(progress,)) as pool:
+        futures = {pool.submit(_run, t): t for t in tasks}
+        pending = set(futures)
+        while pending:
+            finished_now = [f for f in pending if f.done()]
+            for f in finished_now:
+                pending.discard(f)
+                task = futures[f]
+                try:
+                    outcome = f.result()
+                except RunnerError:
+                    for other in pending:
+                        other.cancel()
+                    raise
+                done[task.index] = total[task.index]
+                outcomes.append(outcome)
+            try:
+                while True:
+                    i, d, n = progress.get(timeout=0.05 if pending else 0.0)
+                    done[i] = max(done[i], d)
+            except queue.Empty:
+                pass
+            line = _progress_line(done, total, len(outcomes), len(tasks))
+            if show_progress and line != shown:
+                sys.stderr.write(f"\r{line}")
+                sys.stderr.flush()
+                shown = line
+    if show_progress:
+        sys.stderr.write("\n")
+    order = {(t.scenario.name, t.controller): t.index for t in tasks}
+    return sorted(outcomes, key=lambda o: order[(o.scenario, o.controller)])
+
+
+def analyze(out: Path, scenarios: Mapping[str, Scenario], outcomes: Sequence[RunOutcome],
+            notes: Sequence[str] = ()) -> Tuple[Path, Path, Path, Dict[str, Any]]:
+    """Metrics files, figures and report.md of the finished runs; returns their paths and the
+    per-scenario results (for printing)."""
+    from . import metrics, report
+
+    by_scenario: Dict[str, Dict[str, Dict[str, np.ndarray]]] = {}
+    params: Dict[str, Dict[str, Dict[str, Any]]] = {}
+    for o in outcomes:
+        cols = {name: o.data[:, i] for i, name in enumerate(o.names)}
+        by_scenario.setdefault(o.scenario, {})[o.controller] = cols
+        params.setdefault(o.scenario, {})[o.controller] = o.parameters.get("controller", {})
+    analyzed = {}
+    for name, runs in by_scenario.items():
+        analyzed[name] = report.analyze_scenario(scenarios[name], runs, out / "figures",
+                                                 params[name], command_lag=0)
+    per_scenario = {n: a.metrics for n, a in analyzed.items()}
+    normalized = {n: a.normalized for n, a in analyzed.items()}
+    csv_path, json_path = metrics.write_metrics_files(out, per_scenario, normalized,
+                                                      {"runs": [str(o.csv_path) for o in outcomes]})
+    report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
+                                      notes=notes)
+    return csv_path, json_path, report_path, analyzed
+
+
+def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str],
+            overrides: Mapping[str, Mapping[str, Mapping[str, Any]]], jobs: int,
+            show_progress: bool, fmu_dir: Optional[Path] = None,
+            stop_time: Optional[float] = None) -> Dict[str, Any]:
+    """The whole study; ``overrides[controller] = {"controller": {...}, "plant": {...}}``."""
+    from .report import format_normalized_table
+
+    check_output_dir(out)
+    scenarios: Dict[str, Scenario] = {}
+    tasks: List[RunTask] = []
+    for spec in scenario_specs:
+        sc = spec.scenario if stop_time is None else replace(spec.scenario, stop_time=stop_time)
+        scenarios[sc.name] = sc
+        for controller in controllers:
+            ov = overrides[controller]
+            tasks.append(RunTask(len(tasks), sc, controller,
+                                 {**spec.controller_overrides(controller), **ov["controller"]},
+                                 {**spec.plant_overrides(), **ov["plant"]}, out, fmu_dir))
+    t0 = time.perf_counter()
+    outcomes = run_study(tasks, max(1, min(jobs, len(tasks))), show_progress)
+    runs_time = time.perf_counter() - t0
+    notes = [f"Shortened runs: every scenario stopped at {stop_time:g} s."] if stop_time is not None else []
+    csv_path, json_path, report_path, analyzed = analyze(out, scenarios, outcomes, notes)
+    for name, a in analyzed.items():
+        print(format_normalized_table(a.normalized, title=f"{name}: normalized indicators (J_i / sum J)"))
+        print()
+    print(f"{len(outcomes)} runs ({sum(t.scenario.steps for t in tasks)} steps) in {runs_time:.1f} s "
+          f"on {max(1, min(jobs, len(tasks)))} processes; total {time.perf_counter() - t0:.1f} s")
+    for path in (csv_path, json_path, report_path):
+        print(f"  {path}")
+    return {"outcomes": outcomes, "analyzed": analyzed, "report": report_path}
