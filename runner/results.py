@@ -14,6 +14,13 @@ Atomicity: each file is written to a temporary file in the target directory, flu
 and only then renamed over the final name (``os.replace``); the CSV and the JSON are both fully
 written before either is renamed. A crash leaves either the previous files or the new ones, never
 a half-written file under a final name.
+
+Partial runs: a run that ended early (an FMU error, Ctrl-C) is written, with the rows completed
+before, as ``<controller>.partial.csv`` and ``<controller>.partial.json`` (same format; the JSON
+has a ``partial`` entry saying why and where it stopped), never under the final names; a complete
+result of an earlier run under the final names is left as it was. A complete run removes the
+partial files of an earlier run of the same scenario and controller. Faulted runs have a
+``faults`` entry (the faults and whether and when the loop recovered, ``runner.faults``).
 """
 
 from __future__ import annotations
@@ -30,16 +37,19 @@ from typing import IO, Any, Dict, Iterable, List, Mapping, Sequence, Tuple
 
 import numpy as np
 
+from . import faults as _faults
 from .errors import ResultFileError
 from .master import RunResult
 
 FORMAT_VERSION = 1
 
 
-def result_paths(out_dir: Path | str, scenario: str, controller: str) -> Tuple[Path, Path]:
-    """(csv, json) paths of a run: ``<out>/<scenario>/<controller>.csv`` / ``.json``."""
+def result_paths(out_dir: Path | str, scenario: str, controller: str,
+                 partial: bool = False) -> Tuple[Path, Path]:
+    """(csv, json) paths of a run: ``<out>/<scenario>/<controller>[.partial].csv`` / ``.json``."""
     d = Path(out_dir) / scenario
-    return d / f"{controller}.csv", d / f"{controller}.json"
+    stem = f"{controller}.partial" if partial else controller
+    return d / f"{stem}.csv", d / f"{stem}.json"
 
 
 def package_versions() -> Dict[str, str]:
@@ -59,8 +69,8 @@ def package_versions() -> Dict[str, str]:
 
 
 def metadata(result: RunResult, csv_name: str) -> Dict[str, Any]:
-    """The JSON document describing a run."""
-    return {
+    """The JSON document describing a run (with ``faults`` and ``partial`` entries if they apply)."""
+    meta: Dict[str, Any] = {
         "format_version": FORMAT_VERSION,
         "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "csv": csv_name,
@@ -78,6 +88,12 @@ def metadata(result: RunResult, csv_name: str) -> Dict[str, Any]:
         "loop_time_s": result.loop_time,
         "log": [dataclasses.asdict(rec) for rec in result.log],
     }
+    block = _faults.report(result)
+    if block is not None:
+        meta["faults"] = block
+    if result.partial is not None:
+        meta["partial"] = dict(result.partial)
+    return meta
 
 
 def _write_csv_rows(f: IO[str], names: Sequence[str], rows: Iterable[Sequence[float]]) -> None:
@@ -138,23 +154,48 @@ def write_csv(path: Path | str, names: Sequence[str], data: np.ndarray) -> None:
 
 
 def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
-    """Write a run's CSV and JSON atomically; returns their paths."""
-    csv_path, json_path = result_paths(out_dir, result.scenario.name, result.controller)
+    """Write a run's CSV and JSON atomically (``.partial`` names for a partial run); their paths."""
+    partial = result.partial is not None
+    csv_path, json_path = result_paths(out_dir, result.scenario.name, result.controller, partial)
     meta = metadata(result, csv_path.name)
     text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
     write_files({
         csv_path: lambda f: _write_csv_rows(f, result.names, result.data.tolist()),
         json_path: lambda f: f.write(text),
     })
+    if not partial:
+        for stale in result_paths(out_dir, result.scenario.name, result.controller, True):
+            stale.unlink(missing_ok=True)
     return csv_path, json_path
+
+
+def keep_partial(exc: BaseException, out_dir: Path | str) -> None:
+    """Write the partial result an exception from the master carries, and name it in its message.
+
+    For a ``SimulationError`` or ``Interrupted`` with a ``partial`` run: the files are written
+    (``write_result``) and "; partial results (k of n rows) in PATH" is appended to the one-line
+    message; if they cannot be written, the reason is appended instead. No-op otherwise.
+    """
+    partial = getattr(exc, "partial", None)
+    if partial is None or not exc.args:
+        return
+    info = partial.partial or {}
+    try:
+        csv_path, _ = write_result(partial, out_dir)
+    except OSError as err:
+        note = f"; the partial results could not be written: {err.strerror or err}"
+    else:
+        note = f"; partial results ({info.get('rows')} of {info.get('rows_planned')} rows) in {csv_path}"
+    exc.args = (f"{exc.args[0]}{note}",) + tuple(exc.args[1:])
 
 
 def read_csv(path: Path | str) -> Dict[str, np.ndarray]:
     """Read a result CSV into column name -> float array (``time`` first).
 
-    Raises ResultFileError naming the file and line for a missing or unreadable file, an empty
-    file, a header that does not start with ``time``, duplicate or empty column names, a row with the wrong number of fields or a value that
-    is not a number.
+    Header names may be double-quoted (FMI Cross-Check CSV). Raises ResultFileError naming the
+    file and line for a missing or unreadable file, an empty file, a header that does not start
+    with ``time``, duplicate or empty column names, a row with the wrong number of fields or a
+    value that is not a number.
     """
     path = Path(path)
     try:
@@ -166,7 +207,8 @@ def read_csv(path: Path | str) -> Dict[str, np.ndarray]:
             header = f.readline()
             if not header.strip():
                 raise ResultFileError(f"{path}: empty file (no header line)")
-            names = header.rstrip("\r\n").split(",")
+            # Names may be double-quoted, as the FMI Cross-Check rules write them ("time","x").
+            names = [_unquote(n) for n in header.rstrip("\r\n").split(",")]
             if any(not n for n in names):
                 raise ResultFileError(f"{path}: line 1: empty column name in the header")
             if names[0] != "time":
@@ -197,6 +239,11 @@ def read_csv(path: Path | str) -> Dict[str, np.ndarray]:
         raise ResultFileError(f"{path}: no data rows")
     data = np.array(values, dtype=np.float64).reshape(rows, ncols)
     return {name: data[:, i].copy() for i, name in enumerate(names)}
+
+
+def _unquote(name: str) -> str:
+    """A header name without one pair of surrounding double quotes."""
+    return name[1:-1] if len(name) >= 2 and name[0] == name[-1] == '"' else name
 
 
 def _is_float(text: str) -> bool:
