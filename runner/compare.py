@@ -103,52 +103,61 @@ def _progress_line(done: Sequence[int], total: Sequence[int], finished: int, run
     return f"compare [{'#' * fill}{'-' * (width - fill)}] {100.0 * d / n:5.1f}%  {finished}/{runs} runs"
 
 
-def run_study(tasks: Sequence[RunTask], jobs: int, show_progress: bool) -> List[RunOutcome]:
-    """Run the tasks on ``jobs`` worker processes, with one combined progress line."""
-    ctx = mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context()
-    progress: "mp.Queue[Tuple[int, int, int]]" = ctx.Queue()
+def _context() -> Any:
+    return mp.get_context("fork") if sys.platform.startswith("linux") else mp.get_context()
+
+
+def run_study(pool: ProcessPoolExecutor, progress: "mp.Queue[Tuple[int, int, int]]",
+              tasks: Sequence[RunTask], show_progress: bool) -> List[RunOutcome]:
+    """Run the tasks on the pool's workers, with one combined progress line."""
     done = [0] * len(tasks)
     total = [t.scenario.steps + 1 for t in tasks]
     outcomes: List[RunOutcome] = []
     shown = ""
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                             initargs=(progress,)) as pool:
-        futures = {pool.submit(_run, t): t for t in tasks}
-        pending = set(futures)
-        while pending:
-            finished_now = [f for f in pending if f.done()]
-            for f in finished_now:
-                pending.discard(f)
-                task = futures[f]
-                try:
-                    outcome = f.result()
-                except RunnerError:
-                    for other in pending:
-                        other.cancel()
-                    raise
-                done[task.index] = total[task.index]
-                outcomes.append(outcome)
+    futures = {pool.submit(_run, t): t for t in tasks}
+    pending = set(futures)
+    while pending:
+        finished_now = [f for f in pending if f.done()]
+        for f in finished_now:
+            pending.discard(f)
+            task = futures[f]
             try:
-                while True:
-                    i, d, n = progress.get(timeout=0.05 if pending else 0.0)
-                    done[i] = max(done[i], d)
-            except queue.Empty:
-                pass
-            line = _progress_line(done, total, len(outcomes), len(tasks))
-            if show_progress and line != shown:
-                sys.stderr.write(f"\r{line}")
-                sys.stderr.flush()
-                shown = line
+                outcome = f.result()
+            except RunnerError:
+                for other in pending:
+                    other.cancel()
+                raise
+            done[task.index] = total[task.index]
+            outcomes.append(outcome)
+        try:
+            while True:
+                i, d, n = progress.get(timeout=0.05 if pending else 0.0)
+                done[i] = max(done[i], d)
+        except queue.Empty:
+            pass
+        line = _progress_line(done, total, len(outcomes), len(tasks))
+        if show_progress and line != shown:
+            sys.stderr.write(f"\r{line}")
+            sys.stderr.flush()
+            shown = line
     if show_progress:
         sys.stderr.write("\n")
     order = {(t.scenario.name, t.controller): t.index for t in tasks}
     return sorted(outcomes, key=lambda o: order[(o.scenario, o.controller)])
 
 
-def analyze(out: Path, scenarios: Mapping[str, Scenario], outcomes: Sequence[RunOutcome],
-            notes: Sequence[str] = ()) -> Tuple[Path, Path, Path, Dict[str, Any]]:
-    """Metrics files, figures and report.md of the finished runs; returns their paths and the
-    per-scenario results (for printing)."""
+def _plot(args: Tuple[Dict[str, Dict[str, np.ndarray]], Path, str, float, Dict[str, Dict[str, float]]]
+          ) -> Dict[str, Path]:
+    """Worker: every figure of one scenario."""
+    from . import plots
+    runs, figure_dir, name, limit, normalized = args
+    return plots.plot_scenario(runs, figure_dir, name, limit, normalized)
+
+
+def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenario],
+            outcomes: Sequence[RunOutcome], notes: Sequence[str] = ()) -> Tuple[Path, Path, Path, Dict[str, Any]]:
+    """Metrics files, figures (one worker task per scenario) and report.md of the finished
+    runs; returns their paths and the per-scenario results (for printing)."""
     from . import metrics, report
 
     by_scenario: Dict[str, Dict[str, Dict[str, np.ndarray]]] = {}
@@ -157,14 +166,17 @@ def analyze(out: Path, scenarios: Mapping[str, Scenario], outcomes: Sequence[Run
         cols = {name: o.data[:, i] for i, name in enumerate(o.names)}
         by_scenario.setdefault(o.scenario, {})[o.controller] = cols
         params.setdefault(o.scenario, {})[o.controller] = o.parameters.get("controller", {})
-    analyzed = {}
-    for name, runs in by_scenario.items():
-        analyzed[name] = report.analyze_scenario(scenarios[name], runs, out / "figures",
-                                                 params[name], command_lag=0)
+    analyzed = {name: report.analyze_scenario(scenarios[name], runs, None, params[name], command_lag=0)
+                for name, runs in by_scenario.items()}
+    figures = {name: pool.submit(_plot, (runs, out / "figures", name, scenarios[name].torque_limit,
+                                         analyzed[name].normalized))
+               for name, runs in by_scenario.items()}
     per_scenario = {n: a.metrics for n, a in analyzed.items()}
     normalized = {n: a.normalized for n, a in analyzed.items()}
     csv_path, json_path = metrics.write_metrics_files(out, per_scenario, normalized,
                                                       {"runs": [str(o.csv_path) for o in outcomes]})
+    for name, future in figures.items():
+        analyzed[name].figures = future.result()
     report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
                                       notes=notes)
     return csv_path, json_path, report_path, analyzed
@@ -189,15 +201,20 @@ def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str]
                                  {**spec.controller_overrides(controller), **ov["controller"]},
                                  {**spec.plant_overrides(), **ov["plant"]}, out, fmu_dir))
     t0 = time.perf_counter()
-    outcomes = run_study(tasks, max(1, min(jobs, len(tasks))), show_progress)
-    runs_time = time.perf_counter() - t0
+    jobs = max(1, min(jobs, len(tasks)))
+    ctx = _context()
+    progress: "mp.Queue[Tuple[int, int, int]]" = ctx.Queue()
     notes = [f"Shortened runs: every scenario stopped at {stop_time:g} s."] if stop_time is not None else []
-    csv_path, json_path, report_path, analyzed = analyze(out, scenarios, outcomes, notes)
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                             initargs=(progress,)) as pool:
+        outcomes = run_study(pool, progress, tasks, show_progress)
+        runs_time = time.perf_counter() - t0
+        csv_path, json_path, report_path, analyzed = analyze(pool, out, scenarios, outcomes, notes)
     for name, a in analyzed.items():
         print(format_normalized_table(a.normalized, title=f"{name}: normalized indicators (J_i / sum J)"))
         print()
     print(f"{len(outcomes)} runs ({sum(t.scenario.steps for t in tasks)} steps) in {runs_time:.1f} s "
-          f"on {max(1, min(jobs, len(tasks)))} processes; total {time.perf_counter() - t0:.1f} s")
+          f"on {jobs} processes; with metrics, figures and report {time.perf_counter() - t0:.1f} s")
     for path in (csv_path, json_path, report_path):
         print(f"  {path}")
     return {"outcomes": outcomes, "analyzed": analyzed, "report": report_path}
