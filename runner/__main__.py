@@ -1,7 +1,5 @@
 """``python -m runner``: the command line (see runner.cli)."""
 
-import sys
+from .process import console_main
 
-from runner.cli import main
-
-sys.exit(main())
+console_main()

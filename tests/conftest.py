@@ -14,3 +14,18 @@ def pytest_sessionstart(session):
     from build_fmu import build_all
 
     build_all(log=None)
+
+
+_EXIT_STATUS = [0]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS[0] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    """End the test process like the runner does (runner.process.exit_process): pythonfmu 0.7.0's
+    library destructors can double-free at interpreter exit, after the summary is printed."""
+    from runner.process import exit_process
+
+    exit_process(_EXIT_STATUS[0])

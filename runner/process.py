@@ -1,0 +1,40 @@
+"""How the runner's processes end: without the library destructors of pythonfmu 0.7.0.
+
+pythonfmu's binary keeps the embedded interpreter's state in a namespace-scope shared_ptr and
+also resets it from an ``__attribute__((destructor))`` function; at process exit both run, in
+an order that can free the state twice ("corrupted double-linked list", SIGABRT) after all
+results were written (found with valgrind by the benchmark suite; intermittent, depends on the
+heap layout). A host that loaded a pythonfmu FMU therefore ends by flushing, running the Python
+exit callbacks, and leaving with ``os._exit``, which skips the C++ static destructors.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import sys
+from typing import NoReturn, Optional, Sequence
+
+
+def exit_process(status: int) -> NoReturn:
+    """Flush, run the ``atexit`` callbacks (temporary directories), then ``os._exit(status)``."""
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(status)
+
+
+def console_main(argv: Optional[Sequence[str]] = None) -> NoReturn:
+    """Entry point of ``python -m runner`` and the ``auvtf`` console script."""
+    from .cli import main
+
+    try:
+        status = main(argv)
+    except SystemExit as exc:           # argparse --help and friends
+        status = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    exit_process(status)
