@@ -7,6 +7,7 @@ and the raw fmi2GetReal/fmi2SetReal with prebuilt ctypes arrays.
 """
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 import tempfile
@@ -61,7 +62,8 @@ def bench_get_set(demo_unzipped, tmp_path) -> dict:
             keep.append((cin, cout, cval, cres))
             fns[label, "get"] = lambda f=f, vout=vout: f.getReal(vout)
             fns[label, "set"] = lambda f=f, vin=vin, vals=vals: f.setReal(vin, vals)
-            fns[label, "step"] = lambda f=f: f.doStep(0.0, 0.1)
+            # Time must advance: FmuBase rejects a doStep that starts before the previous one ended.
+            fns[label, "step"] = lambda f=f, k=itertools.count(): f.doStep(next(k) * 0.1, 0.1)
             fns[label, "raw get"] = lambda f=f, c=cout, r=cres: f.fmi2GetReal(f.component, c, 12, r)
             fns[label, "raw set"] = lambda f=f, c=cin, v=cval: f.fmi2SetReal(f.component, c, 16, v)
         us = _interleaved_us(fns)
