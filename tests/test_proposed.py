@@ -72,7 +72,7 @@ def test_first_command_is_the_documented_law():
 
 
 def test_omega_c_dot_is_backward_difference():
-    c = TransverseFuzzyController()
+    c = TransverseFuzzyController(ProposedParams(rate_filter_time=0.0))
     c.step(0.0, R0, W0, math.pi / 2, 0.0, (0.0, 0.0))
     oc0 = c.omega_c
     r1 = so3.exp((0.0, 0.01, 0.0))
@@ -120,3 +120,19 @@ def test_substeps_converge_alpha_to_the_ode_solution():
     errs = [abs(a - finals[-1]) for a in finals[:-1]]
     assert errs[0] > errs[1] > errs[2]
     assert errs[1] / errs[2] > 3.0      # first order: 4x the sub-steps, ~4x smaller error
+
+
+def test_omega_c_dot_filter_is_first_order_low_pass():
+    """y_k = y_{k-1} + h/(T + h) (raw_k - y_{k-1}): the backward-Euler discretization of T y' = raw - y."""
+    tf, h = 0.5, 0.1
+    c = TransverseFuzzyController(ProposedParams(rate_filter_time=tf))
+    raw = TransverseFuzzyController(ProposedParams(rate_filter_time=0.0))
+    y = (0.0, 0.0)
+    for k in range(4):
+        r = so3.exp((0.0, 0.01 * k * k, 0.003 * k))
+        c.step(0.1 * k, r, W0, math.pi / 2, 0.0, c.tau_cmd)
+        raw.step(0.1 * k, r, W0, math.pi / 2, 0.0, c.tau_cmd)
+        if k:
+            a = h / (tf + h)
+            y = (y[0] + a * (raw.omega_c_dot[0] - y[0]), y[1] + a * (raw.omega_c_dot[1] - y[1]))
+            assert c.omega_c_dot == pytest.approx(y, rel=1e-12, abs=1e-15)

@@ -60,13 +60,14 @@ def _b_e_transpose_v(jac: Mat3, v: Vec3) -> Vec2:
 
 @dataclass(frozen=True)
 class Comparison1Params:
-    """Gains of Comparison 1 (defaults: model-and-control.md section 6)."""
+    """Gains of Comparison 1: model-and-control.md section 6, with K2 = diag(12.4, 23.5) raised to
+    diag(37.2, 35.25) by the same gain study as the proposed controller (studies/)."""
 
     eps: float = param(0.1, "rad", "transverse parameter, in (0, 2 pi)")
     K1_rates: float = param(0.21, "1/s", "kinematic gain on v_R, rate components (K1[0,0], K1[1,1])")
     K1_alpha: float = param(0.07, "1/s", "kinematic gain on v_R, alpha component (K1[2,2])")
-    K2_y: float = param(12.4, "N.m.s", "pitch rate-error gain K2[0,0]")
-    K2_z: float = param(23.5, "N.m.s", "yaw rate-error gain K2[1,1]")
+    K2_y: float = param(37.2, "N.m.s", "pitch rate-error gain K2[0,0]")
+    K2_z: float = param(35.25, "N.m.s", "yaw rate-error gain K2[1,1]")
     alpha_d: float = param(math.pi / 2.0, "rad", "reference of the virtual state alpha")
     alpha0: float = param(0.15, "rad", "initial virtual state alpha(0)")
     J0_y: float = param(3.45 + 4.88, "kg.m2", "nominal pitch inertia")
@@ -123,12 +124,13 @@ class QuatTransverseController(SampledAttitudeController):
 
 @dataclass(frozen=True)
 class Comparison2Params:
-    """Gains of Comparison 2 (defaults: model-and-control.md section 6)."""
+    """Gains of Comparison 2: model-and-control.md section 6, with K1_alpha 0.07 -> 0.28 and
+    K_w 5 -> 2.5 from the same gain study as the proposed controller (studies/)."""
 
     eps: float = param(0.1, "rad", "transverse parameter, in (0, 2 pi)")
     K1_rates: float = param(0.21, "1/s", "kinematic gain on v_R, rate components")
-    K1_alpha: float = param(0.07, "1/s", "kinematic gain on v_R, alpha component")
-    K_w: float = param(5.0, "N.m.s", "rate-error gain K_w (times I)")
+    K1_alpha: float = param(0.28, "1/s", "kinematic gain on v_R, alpha component")
+    K_w: float = param(2.5, "N.m.s", "rate-error gain K_w (times I)")
     L: float = param(2.0, "1/s", "disturbance observer gain L (times I)")
     K_chi: float = param(2.0, "1/s", "auxiliary system decay K_chi (times I)")
     sigma: float = param(1e-3, "1", "auxiliary system dead-zone radius sigma")

@@ -40,13 +40,17 @@ FLS_RULES = 5
 
 @dataclass(frozen=True)
 class ProposedParams:
-    """Gains of the proposed controller (defaults: the project's final gain table)."""
+    """Gains of the proposed controller (defaults: the project's final gain table).
+
+    Chosen by ``studies/gain_sweep.py`` (see studies/README.md): from the specification's
+    starting set, k1 0.05 -> 0.14, k3 30 -> 60 and rate_filter_time 0 -> 0.5 s; the rest kept.
+    """
 
     eps: float = param(0.1, "rad", "transverse parameter: angle of the virtual rotation f(alpha), in (0, 2 pi)")
-    k1: float = param(0.05, "1/s", "kinematic gain: rho decays as exp(-k1 t)")
+    k1: float = param(0.14, "1/s", "kinematic gain: rho decays as exp(-k1 t)")
     alpha_d: float = param(math.pi / 2.0, "rad", "reference of the virtual state alpha")
     alpha0: float = param(0.15, "rad", "initial virtual state alpha(0)")
-    k3: float = param(30.0, "N.m.s", "rate-error feedback gain k3 (times I)")
+    k3: float = param(60.0, "N.m.s", "rate-error feedback gain k3 (times I)")
     A1: float = param(2.0, "1/s", "robust-term filter pole A1 (times I)")
     B: float = param(1.0, "1", "robust-term input and output gain B (times I)")
     Gamma: float = param(1.0, "1", "IT2-FLS adaptation gain Gamma")
@@ -61,7 +65,7 @@ class ProposedParams:
     fls_seed: int = param(1, "", "seed of the uniform random Theta(0)")
     fls_inputs: str = param("gravity", "", "IT2-FLS inputs: 'gravity' [p,q,r,g_x,g_y] or 'euler' [p,q,r,phi,theta]")
     substeps: int = param(1, "", "forward-Euler sub-steps of alpha (and saturated lambda) per sample")
-    rate_filter_time: float = param(0.0, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
+    rate_filter_time: float = param(0.5, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
     dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated")
 
     def validate(self) -> None:

@@ -1,6 +1,6 @@
 """Regenerate the reference results in this directory (FMI Cross-Check layout, see README.md).
 
-For every bundled scenario and every controller it runs ``python -m runner run SCENARIO
+For the paper's two scenarios (or --scenario) and every controller it runs ``python -m runner run SCENARIO
 --controller C`` (the fmpy master, Gauss-Seidel, default parameters) into a temporary directory,
 decimates the result and writes, into ``<out>/<scenario>/<controller>/``:
 
@@ -164,15 +164,18 @@ def _writer(text: str) -> Callable[[IO[str]], Any]:
     return lambda f: f.write(text)
 
 
+PAPER_SCENARIOS = ("scenario1", "scenario2")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Regenerate the reference results (tests/reference).")
     parser.add_argument("--out", type=Path, default=HERE, help=f"reference directory (default: {HERE})")
     parser.add_argument("--scenario", action="append", default=None, choices=scenarios.bundled_names(),
-                        help="scenario to regenerate (repeatable; default: all bundled)")
+                        help="scenario to regenerate (repeatable; default: scenario1 and scenario2, the paper's)")
     parser.add_argument("--controller", action="append", default=None, choices=list(CONTROLLERS),
                         help="controller to regenerate (repeatable; default: all)")
     args = parser.parse_args(argv)
-    pairs = [(s, c) for s in (args.scenario or scenarios.bundled_names())
+    pairs = [(s, c) for s in (args.scenario or PAPER_SCENARIOS)
              for c in (args.controller or list(CONTROLLERS))]
 
     _check(_runner("build"), "python -m runner build")
