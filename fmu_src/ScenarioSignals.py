@@ -99,8 +99,6 @@ class ScenarioSignals(FmuBase):
         self.set_outputs(self._at(self.start_time))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
-        if not h > 0.0:
-            raise ValueError(f"communication step h = {h!r} must be > 0")
         return self._at(t + h)
 
     def _at(self, t: float) -> list[float]:

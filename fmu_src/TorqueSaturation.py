@@ -22,6 +22,7 @@ After initialization ``tau_*`` is the saturated input of that moment and ``tau_*
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 from auvtf.scenario import Scenario, SetpointSegment
@@ -53,7 +54,14 @@ class TorqueSaturation(FmuBase):
         # Only Scenario.saturate is used; name, times and setpoint are placeholders it requires.
         self.scenario = Scenario("torque_saturation", 1.0, (SetpointSegment(1.0, 0.0, 0.0),), step=1.0,
                                  torque_limit=self.value("torque_limit"))
-        ty, tz = self.scenario.saturate((self.value("tau_y_cmd"), self.value("tau_z_cmd")))
+        cmd = (self.value("tau_y_cmd"), self.value("tau_z_cmd"))
+        for name, x in zip(("tau_y_cmd", "tau_z_cmd"), cmd):
+            if not math.isfinite(x) and not self._restoring:
+                # The initial outputs are computed from the inputs: a non-finite one fails the
+                # initialization (a sticky error until fmi2Reset), naming the input.
+                raise ValueError(f"input {name} = {x!r} is not finite at initialization "
+                                 "(the initial outputs tau_y, tau_z are computed from it)")
+        ty, tz = self.scenario.saturate(cmd)
         self.set_outputs([ty, tz, 0.0, 0.0])
 
     def on_step(self, t: float, h: float) -> Sequence[float]:

@@ -6,9 +6,11 @@
                  [--fmu-dir DIR] [--no-build]
     info [--fmu-dir DIR]
     validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
+    fuzz [--cases N] [--seed S] [--fmu NAME ...] [--jobs J] [--batch B] [--json FILE]
 
 Exit status: 0 success, 2 user error (``UsageError``: one line ``error: ...`` on stderr, no
-traceback), 1 simulation or build failure. Each sub-command is one entry of ``COMMANDS`` (a
+traceback), 1 simulation or build failure (``run`` keeps the rows computed before an FMU error
+as ``<controller>.partial.csv``), 130 when ``run`` is interrupted by Ctrl-C (partial file too). Each sub-command is one entry of ``COMMANDS`` (a
 parser-setup function and a handler), so new commands plug in without touching ``main``.
 """
 
@@ -23,7 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
 
-from .errors import BuildFailed, RunnerError, UsageError
+from .errors import BuildFailed, Interrupted, RunnerError, SimulationError, UsageError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -159,7 +161,7 @@ def _overrides(spec: Any, controller: str, sets: Sequence[str]) -> Dict[str, Dic
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from . import master, results, scenarios, summary
+    from . import faults, master, results, scenarios, summary
     from .progress import ProgressBar
 
     spec = scenarios.load(args.scenario)
@@ -167,6 +169,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     overrides = _overrides(spec, controller, args.sets)
     if args.engine == "libcosim":
         from . import libcosim_engine
+        if spec.faults:
+            raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
+                             "--engine libcosim cannot run them")
         libcosim_engine.require_libcosimpy()
         if args.algorithm == "gauss-seidel":
             raise UsageError("--engine libcosim runs libcosim's fixed-step (Jacobi) algorithm: "
@@ -188,7 +193,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
                                                   overrides["plant"], bar, fmu_dir, args.export_dir)
         else:
             result = master.simulate(spec.scenario, controller, overrides["controller"],
-                                     overrides["plant"], algorithm, bar, fmu_dir)
+                                     overrides["plant"], algorithm, bar, fmu_dir, spec.faults)
+    except (SimulationError, Interrupted) as exc:
+        results.keep_partial(exc, args.out)      # <controller>.partial.csv/.json, named in the message
+        raise
     finally:
         if bar is not None:
             bar.close()
@@ -205,6 +213,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"  final attitude error  {err:.6g} rad ({math.degrees(err):.4g} deg)")
     print(f"  time in saturation    {sat:.6g} s of {sc.stop_time:g} s")
     print(f"  wall time             {result.wall_time:.3f} s (stepping loop {result.loop_time:.3f} s)")
+    for line in faults.summary_lines(result):
+        print(line)
     print(f"  {csv_path}")
     print(f"  {json_path}")
     return 0
@@ -231,6 +241,9 @@ def _cmd_export_osp(args: argparse.Namespace) -> int:
     from . import osp, scenarios
 
     spec = scenarios.load(args.scenario)
+    if spec.faults:
+        raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
+                         "an exported system cannot reproduce them")
     overrides = _overrides(spec, args.controller, args.sets)
     fmu_dir = _fmu_dir(args)
     if not args.no_build:
@@ -402,6 +415,16 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0 if outcome.passed else 1
 
 
+def _setup_fuzz(p: argparse.ArgumentParser) -> None:
+    from .fuzz import setup_parser
+    setup_parser(p)
+
+
+def _cmd_fuzz(args: argparse.Namespace) -> int:
+    from .fuzz import command
+    return command(args)
+
+
 COMMANDS: Dict[str, Command] = {
     "build": Command("build the FMUs (only those whose sources changed)", _setup_build, _cmd_build),
     "run": Command("run one co-simulation and write its CSV and JSON", _setup_run, _cmd_run),
@@ -412,6 +435,8 @@ COMMANDS: Dict[str, Command] = {
     "info": Command("list bundled scenarios, controllers and the FMUs' variables", _setup_info, _cmd_info),
     "validate": Command("compare a result CSV with a reference, strictly, at the reference's time points",
                         _setup_validate, _cmd_validate),
+    "fuzz": Command("drive every FMU with randomized inputs and call sequences; count host crashes, "
+                    "non-finite outputs, non-finite inputs accepted", _setup_fuzz, _cmd_fuzz),
 }
 
 

@@ -3,8 +3,9 @@
 ``UsageError`` (exit 2) is something the user can fix by changing the command or an input file:
 unknown scenario, bad TOML key or type, unknown or invalid parameter, missing FMU, unreadable
 result file. ``SimulationError`` (exit 1) is a co-simulation that could not be carried out: an FMU
-returned a non-OK status, or an FMU does not follow the FMI contract. Both carry a one-line
-message (no newlines) so the command line can print exactly one line.
+returned a non-OK status, or an FMU does not follow the FMI contract. ``Interrupted`` (exit 130)
+is a run stopped by Ctrl-C. All carry a one-line message (no newlines) so the command line can
+print exactly one line.
 """
 
 from __future__ import annotations
@@ -46,6 +47,22 @@ class SimulationError(RunnerError):
         self.time = time
         self.status = status
         self.log_line = log_line
+        #: The rows computed before the failure (a ``RunResult`` marked partial), set by the master.
+        self.partial: object | None = None
+
+
+class Interrupted(RunnerError):
+    """The run was interrupted (Ctrl-C / SIGINT): exit status 130 (128 + SIGINT), as in a shell.
+
+    ``partial`` carries the rows computed before the interruption (set by the master).
+    """
+
+    exit_status = 130
+
+    def __init__(self, message: str, *, time: float | None = None) -> None:
+        super().__init__(message)
+        self.time = time
+        self.partial: object | None = None
 
 
 class BuildFailed(RunnerError):

@@ -19,6 +19,15 @@ point k (Gauss-Seidel: t = ``Scenario.time(k)`` = k h, every step of length h):
 Row k of the result holds ``column_names(controller)``: t, the plant's outputs at t, the
 controller's outputs of its step at t and the runner's signals held over [t, t + h].
 
+Faults (``runner.faults``): sensor faults change the controller's R and omega inputs after they
+are copied from the plant's outputs, actuator faults the applied torques after the saturation,
+disturbance faults the disturbance; a faulted run has the extra column ``runner.fault_active``.
+
+Nothing is lost: a non-OK status or Ctrl-C (SIGINT, caught by a handler that only sets a flag,
+checked once per communication point; a second Ctrl-C raises at once) ends the run with a
+``SimulationError`` or ``Interrupted`` whose ``partial`` is a ``RunResult`` of the rows completed
+before (marked by ``RunResult.partial``); the command line writes it as ``<controller>.partial.csv``.
+
 Speed: all value-reference and value arrays are preallocated; the FMUs write their outputs
 straight into the preallocated result array (one fmi2GetReal per FMU and step, through ctypes
 prototypes of the raw FMI functions that take plain addresses) and the plant reads its inputs
@@ -34,14 +43,17 @@ import ctypes
 import hashlib
 import math
 import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time as _time
 import zipfile
+from contextlib import contextmanager
 from ctypes import CFUNCTYPE, byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -58,7 +70,8 @@ from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 
 from . import params as P
-from .errors import SimulationError, UsageError
+from .errors import Interrupted, SimulationError, UsageError
+from .faults import FAULT_COLUMN, Fault, FaultInjector
 
 PLANT_MODEL = "AuvPlant"
 PLANT_INSTANCE = "plant"
@@ -141,6 +154,10 @@ class RunResult:
     wall_time: float
     loop_time: float
     log: List[LogRecord] = field(default_factory=list)
+    #: The scenario's faults (``runner.faults.Fault``), applied between the FMUs.
+    faults: Tuple[Fault, ...] = ()
+    #: None for a complete run; else why it ended early (reason, rows, rows_planned, instance, ...).
+    partial: Optional[Dict[str, Any]] = None
 
     @property
     def steps(self) -> int:
@@ -444,17 +461,54 @@ def _runs(pairs: Sequence[Tuple[int, int]]) -> List[Tuple[int, int, int]]:
     return runs
 
 
+@contextmanager
+def _sigint_flag() -> Iterator[List[bool]]:
+    """While the run lasts, SIGINT only sets ``flag[0]`` (the loop checks it once per point).
+
+    A second SIGINT raises KeyboardInterrupt at once (for an FMU that hangs). Outside the main
+    thread no handler can be installed; the flag then stays False.
+    """
+    flag = [False]
+
+    def handler(signum: int, frame: Any) -> None:
+        if flag[0]:
+            raise KeyboardInterrupt
+        flag[0] = True
+
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def simulate(scenario: Scenario, controller: str = "proposed",
              controller_params: Optional[Mapping[str, Any]] = None,
              plant_params: Optional[Mapping[str, Any]] = None,
              algorithm: str = "gauss-seidel",
              progress: Optional[ProgressCallback] = None,
-             fmu_dir: Optional[Path] = None) -> RunResult:
+             fmu_dir: Optional[Path] = None,
+             faults: Sequence[Fault] = ()) -> RunResult:
     """Co-simulate ``scenario`` with the FMUs; the FMI twin of ``auvtf.closed_loop.simulate``.
 
-    ``progress(done, total)`` is called at most ~100 times (total = steps + 1 rows).
-    Raises UsageError (unknown controller/algorithm/parameter, missing FMU) or SimulationError.
+    ``progress(done, total)`` is called at most ~100 times (total = steps + 1 rows). ``faults``
+    are injected between the FMUs (``runner.faults``).
+    Raises UsageError (unknown controller/algorithm/parameter, missing FMU), SimulationError or
+    Interrupted (Ctrl-C); the last two carry the completed rows as ``partial``.
     """
+    with _sigint_flag() as stop:
+        return _simulate(scenario, controller, controller_params, plant_params, algorithm, progress,
+                         fmu_dir, tuple(faults), stop)
+
+
+def _simulate(scenario: Scenario, controller: str, controller_params: Optional[Mapping[str, Any]],
+              plant_params: Optional[Mapping[str, Any]], algorithm: str,
+              progress: Optional[ProgressCallback], fmu_dir: Optional[Path],
+              faults: Tuple[Fault, ...], stop: List[bool]) -> RunResult:
+    """``simulate`` with the interrupt flag ``stop`` installed."""
     wall_start = _time.perf_counter()
     if algorithm not in ALGORITHMS:
         raise UsageError(f"unknown algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
@@ -466,7 +520,7 @@ def simulate(scenario: Scenario, controller: str = "proposed",
     spec = controller_spec(P.check_controller(controller))
     pover = _check_overrides("plant", PlantParams, plant_params or {})
     cover = _check_overrides("controller", spec.params, controller_params or {})
-    names = tuple(column_names(controller))
+    names = tuple(column_names(controller)) + ((FAULT_COLUMN,) if faults else ())
     col = {name: i for i, name in enumerate(names)}
 
     sink = _LogSink()
@@ -499,12 +553,31 @@ def simulate(scenario: Scenario, controller: str = "proposed",
         if n not in CONTROLLER_RUNNER_INPUTS and f"plant.{n}" not in col:
             raise SimulationError(f"controller input {n!r} is neither a plant output nor a runner signal")
     c_from_plant = [(i, col[f"plant.{n}"]) for i, n in enumerate(c_in_names) if n not in CONTROLLER_RUNNER_INPUTS]
+    sensed = [f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)] + ["omega_x", "omega_y", "omega_z"]
+    if faults and c_in_names[:12] != sensed:
+        raise SimulationError("controller inputs do not start with R11..R33, omega_x..omega_z "
+                              "(the layout the fault injection relies on)")
     i_th, i_ps, i_ay, i_az = (c_in_names.index(n) for n in CONTROLLER_RUNNER_INPUTS)
 
     n = scenario.steps
     ncols = len(names)
     data = np.zeros((n + 1, ncols), dtype=np.float64)
     overrides = {"plant": pover, "controller": cover}
+    injector = FaultInjector(faults, scenario, n) if faults else None
+    rows_done = [0]
+    parameters: Dict[str, Dict[str, Any]] = {}
+    loop_time = 0.0
+
+    def partial_result(reason: str, exc: BaseException) -> RunResult:
+        k = rows_done[0]
+        info = {"reason": reason, "rows": k, "rows_planned": n + 1,
+                "interrupted": isinstance(exc, (Interrupted, KeyboardInterrupt)),
+                "instance": getattr(exc, "instance", None), "function": getattr(exc, "function", None),
+                "time": getattr(exc, "time", None), "status": getattr(exc, "status", None)}
+        return RunResult(scenario, controller, algorithm, names, data[:k].copy(), parameters, overrides,
+                         {inst.name: inst.info for inst in instances}, _time.perf_counter() - wall_start,
+                         loop_time, sink.records(), faults, info)
+
     try:
         for inst in instances:
             inst.instantiate()
@@ -518,31 +591,52 @@ def simulate(scenario: Scenario, controller: str = "proposed",
             inst.call("fmi2EnterInitializationMode")
             inst.call("fmi2ExitInitializationMode")
             inst.initialized = True
-        parameters = {"plant": plant.read_parameters(), "controller": ctrl.read_parameters()}
+        parameters.update(plant=plant.read_parameters(), controller=ctrl.read_parameters())
 
         loop_start = _time.perf_counter()
-        _loop(scenario, plant, ctrl, algorithm, data, p_out, c_out, p_in, c_in, p0, c0, r0,
-              p_in0, c_from_plant, (i_th, i_ps, i_ay, i_az),
-              (col["controller.tau_y_cmd"], col["controller.tau_z_cmd"]), progress)
-        loop_time = _time.perf_counter() - loop_start
-    except BaseException:
+        try:
+            _loop(scenario, plant, ctrl, algorithm, data, p_out, c_out, p_in, c_in, p0, c0, r0,
+                  p_in0, c_from_plant, (i_th, i_ps, i_ay, i_az),
+                  (col["controller.tau_y_cmd"], col["controller.tau_z_cmd"]), progress,
+                  injector, col.get(FAULT_COLUMN, -1), stop, rows_done)
+        finally:
+            loop_time = _time.perf_counter() - loop_start
+    except BaseException as exc:
         for inst in reversed(instances):
             inst.close()
-        raise
+        if stop[0] or isinstance(exc, KeyboardInterrupt):
+            k = rows_done[0]
+            t_at = scenario.time(k) if k <= n else None
+            err: BaseException = Interrupted(f"interrupted at t = {t_at!r} s ({k} of {n + 1} rows computed)",
+                                             time=t_at)
+        elif isinstance(exc, SimulationError):
+            err = exc
+        else:
+            raise
+        if rows_done[0] > 0:
+            err.partial = partial_result(str(err), err)  # type: ignore[attr-defined]
+        if err is exc:
+            raise
+        raise err from None
     problems = [p for p in (inst.close() for inst in reversed(instances)) if p is not None]
     if problems:
+        problems[0].partial = partial_result(str(problems[0]), problems[0])
         raise problems[0]
     return RunResult(scenario, controller, algorithm, names, data, parameters, overrides,
                      {inst.name: inst.info for inst in instances},
-                     _time.perf_counter() - wall_start, loop_time, sink.records())
+                     _time.perf_counter() - wall_start, loop_time, sink.records(), faults)
 
 
 def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str, data: np.ndarray,
           p_out: List[int], c_out: List[int], p_in: List[int], c_in: List[int],
           p0: int, c0: int, r0: int, p_in0: int, c_from_plant: Sequence[Tuple[int, int]],
           c_runner: Tuple[int, int, int, int], cmd_cols: Tuple[int, int],
-          progress: Optional[ProgressCallback]) -> None:
-    """The stepping loop (hot path: locals only, no allocation beyond Python floats)."""
+          progress: Optional[ProgressCallback], inj: Optional[FaultInjector], fault_col: int,
+          stop: List[bool], rows_done: List[int]) -> None:
+    """The stepping loop (hot path: locals only, no allocation beyond Python floats).
+
+    ``rows_done[0]`` is the number of completed rows when it returns or raises.
+    """
     n = data.shape[0] - 1
     ncols = data.shape[1]
     h = scenario.step
@@ -591,61 +685,80 @@ def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str,
     stride = max(1, (n + 1) // 100)
     next_report = stride - 1
     ay_prev = az_prev = 0.0
-    for k in range(n + 1):
-        t = time_of(k)
-        hk = time_of(k + 1) - t if jacobi else h
-        row = base + k * rowbytes
-        i = k * ncols
-        flat[i] = t
-        st = p_get(pc, p_out_a, n_pout, row + p_off)
-        if st:
-            raise plant.fail("fmi2GetReal", t, st)
-        for dst, src, size in runs:
-            memmove(dst, row + src, size)
-        theta_d, psi_d = setpoint(t)
-        ci[i_th] = theta_d
-        ci[i_ps] = psi_d
-        ci[i_ay] = ay_prev
-        ci[i_az] = az_prev
-        st = c_set(cc, c_in_a, n_cin, ci_a)
-        if st:
-            raise ctrl.fail("fmi2SetReal", t, st)
-        if jacobi:
-            ay, az = saturate((old_y, old_z))
-        else:
-            st = c_step(cc, t, h, 1)
+    k = 0
+    try:
+        for k in range(n + 1):
+            if stop[0]:
+                raise Interrupted("interrupted")
+            t = time_of(k)
+            hk = time_of(k + 1) - t if jacobi else h
+            row = base + k * rowbytes
+            i = k * ncols
+            flat[i] = t
+            st = p_get(pc, p_out_a, n_pout, row + p_off)
             if st:
-                raise ctrl.fail("fmi2DoStep", t, st)
-            st = c_get(cc, c_out_a, n_cout, row + c_off)
+                raise plant.fail("fmi2GetReal", t, st)
+            for dst, src, size in runs:
+                memmove(dst, row + src, size)
+            if inj is not None:
+                ci[0:12] = inj.sense(k, ci[0:12])
+            theta_d, psi_d = setpoint(t)
+            ci[i_th] = theta_d
+            ci[i_ps] = psi_d
+            ci[i_ay] = ay_prev
+            ci[i_az] = az_prev
+            st = c_set(cc, c_in_a, n_cin, ci_a)
             if st:
-                raise ctrl.fail("fmi2GetReal", t, st)
-            ay, az = saturate((flat[i + cy], flat[i + cz]))
-        dx, dy, dz = disturbance(t)
-        flat[i + r_th] = theta_d
-        flat[i + r_ps] = psi_d
-        flat[i + r_ay] = ay
-        flat[i + r_az] = az
-        flat[i + r_dx] = dx
-        flat[i + r_dy] = dy
-        flat[i + r_dz] = dz
-        if jacobi:
-            st = c_step(cc, t, hk, 1)
-            if st:
-                raise ctrl.fail("fmi2DoStep", t, st)
-        if k < n:
-            st = p_set(pc, p_in_a, n_pin, row + pin_off)
-            if st:
-                raise plant.fail("fmi2SetReal", t, st)
-            st = p_step(pc, t, hk, 1)
-            if st:
-                raise plant.fail("fmi2DoStep", t, st)
-        if jacobi:
-            st = c_get(cc, c_out_a, n_cout, row + c_off)
-            if st:
-                raise ctrl.fail("fmi2GetReal", t, st)
-            old_y, old_z = cmd_y, cmd_z
-            cmd_y, cmd_z = flat[i + cy], flat[i + cz]
-        ay_prev, az_prev = ay, az
-        if progress is not None and k >= next_report:
-            progress(k + 1, n + 1)
-            next_report = k + stride if k + stride < n else n
+                raise ctrl.fail("fmi2SetReal", t, st)
+            if jacobi:
+                if inj is None:
+                    ay, az = saturate((old_y, old_z))
+                else:
+                    ay, az = inj.actuate(k, old_y, old_z, ay_prev, az_prev)
+            else:
+                st = c_step(cc, t, h, 1)
+                if st:
+                    raise ctrl.fail("fmi2DoStep", t, st)
+                st = c_get(cc, c_out_a, n_cout, row + c_off)
+                if st:
+                    raise ctrl.fail("fmi2GetReal", t, st)
+                if inj is None:
+                    ay, az = saturate((flat[i + cy], flat[i + cz]))
+                else:
+                    ay, az = inj.actuate(k, flat[i + cy], flat[i + cz], ay_prev, az_prev)
+            dx, dy, dz = disturbance(t)
+            if inj is not None:
+                dx, dy, dz = inj.disturb(k, dx, dy, dz)
+                flat[i + fault_col] = inj.mask(k)
+            flat[i + r_th] = theta_d
+            flat[i + r_ps] = psi_d
+            flat[i + r_ay] = ay
+            flat[i + r_az] = az
+            flat[i + r_dx] = dx
+            flat[i + r_dy] = dy
+            flat[i + r_dz] = dz
+            if jacobi:
+                st = c_step(cc, t, hk, 1)
+                if st:
+                    raise ctrl.fail("fmi2DoStep", t, st)
+            if k < n:
+                st = p_set(pc, p_in_a, n_pin, row + pin_off)
+                if st:
+                    raise plant.fail("fmi2SetReal", t, st)
+                st = p_step(pc, t, hk, 1)
+                if st:
+                    raise plant.fail("fmi2DoStep", t, st)
+            if jacobi:
+                st = c_get(cc, c_out_a, n_cout, row + c_off)
+                if st:
+                    raise ctrl.fail("fmi2GetReal", t, st)
+                old_y, old_z = cmd_y, cmd_z
+                cmd_y, cmd_z = flat[i + cy], flat[i + cz]
+            ay_prev, az_prev = ay, az
+            if progress is not None and k >= next_report:
+                progress(k + 1, n + 1)
+                next_report = k + stride if k + stride < n else n
+    except BaseException:
+        rows_done[0] = k
+        raise
+    rows_done[0] = n + 1

@@ -31,6 +31,11 @@ Schema (angles in degrees, as the key names say; everything else SI)::
     [controller]                  # optional: overrides for whichever controller runs, e.g. eps = 0.05
     [controller.proposed]         # optional: overrides for one controller only (wins over [controller])
 
+    [[fault]]                     # optional, zero or more: faults injected by the runner between
+    kind = "sensor_dropout"       # the FMUs (kinds, keys and semantics: runner/faults.py)
+    start = 300.0                 # s
+    duration = 20.0               # s, optional (default: to the end)
+
 Unknown keys, wrong types and unknown parameter names are errors (``UsageError``, one line
 naming the file, the table and the key); numbers may be written as integers. After the setpoint
 schedule the last setpoint holds (``Scenario.setpoint``). Command-line ``--set`` overrides win
@@ -50,6 +55,7 @@ from auvtf.plant import PlantParams
 from auvtf.registry import CONTROLLERS, controller_spec
 from auvtf.scenario import Scenario, SetpointSegment, SinusoidalDisturbance
 
+from . import faults as F
 from . import params as P
 from .errors import UsageError
 
@@ -58,7 +64,7 @@ BUNDLED_DIR = Path(__file__).resolve().parent / "scenarios"
 _NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 _TOP_KEYS = ("name", "description", "stop_time", "step", "torque_limit", "phi0_deg", "theta0_deg",
              "psi0_deg", "omega_x0_deg_s", "omega_y0_deg_s", "omega_z0_deg_s", "setpoint",
-             "disturbance", "plant", "controller")
+             "disturbance", "plant", "controller", "fault")
 _SETPOINT_KEYS = ("until", "theta_d_deg", "psi_d_deg")
 _DISTURBANCE_KEYS = ("omega", "omega_over_pi", "sin_amp", "cos_amp")
 
@@ -72,6 +78,8 @@ class ScenarioSpec:
     plant: Mapping[str, Any] = field(default_factory=dict)
     controller: Mapping[str, Any] = field(default_factory=dict)
     controller_by_name: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    #: The ``[[fault]]`` entries, in file order (``runner.faults.Fault``).
+    faults: Tuple[F.Fault, ...] = ()
 
     @property
     def name(self) -> str:
@@ -211,7 +219,8 @@ class _Parser:
                                PlantParams, "[plant]")
         P.validate(PlantParams, plant, f"{self.source}: [plant]: ")
         generic, by_name = self.controller(self.get(doc, "controller", "table", top, {}, required=False))
-        return ScenarioSpec(scenario, self.source, plant, generic, by_name)
+        faults = F.parse(doc["fault"], self.source, scenario) if "fault" in doc else ()
+        return ScenarioSpec(scenario, self.source, plant, generic, by_name, faults)
 
     def setpoint(self, index: int, seg: Mapping[str, Any]) -> SetpointSegment:
         table = f"[[setpoint]] #{index + 1}"

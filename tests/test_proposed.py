@@ -50,8 +50,15 @@ def test_lambda_saturated_branch_and_dead_zone():
     applied = (c.tau_cmd[0] - 2.0, c.tau_cmd[1] + 1.0)
     dtau = np.array(applied) - np.array(c.tau_cmd)
     c.step(0.1, R0, W0, math.pi / 2, 0.0, applied)
-    expected = lam0 + 0.1 * (-prm.K_lam * lam0 - (e_w @ dtau) / (lam0 @ lam0) * lam0 + e_w)
+    k = prm.K_lam + (e_w @ dtau) / (lam0 @ lam0)
+    expected = math.exp(-0.1 * k) * lam0 + (1 - math.exp(-0.1 * k)) / k * e_w   # exact with k held
     assert np.allclose(c.lam, expected, atol=1e-14)
+    # And it approaches the ODE solution (k varying with |lambda|) as the sub-steps shrink.
+    fine = TransverseFuzzyController(ProposedParams(substeps=64))
+    fine.step(0.0, R0, W0, math.pi / 2, 0.0, (0.0, 0.0))
+    fine.step(0.1, R0, W0, math.pi / 2, 0.0, applied)
+    ref = fine_euler(lambda lam: -prm.K_lam * lam - (e_w @ dtau) / (lam @ lam) * lam + e_w, lam0, 0.1, 20_000)
+    assert np.allclose(fine.lam, ref, atol=1e-6)
     # Below eps_lam and saturated: lambda frozen.
     c2 = TransverseFuzzyController(ProposedParams(lambda0_y=0.001, lambda0_z=0.0))
     c2.step(0.0, R0, W0, math.pi / 2, 0.0, (0.0, 0.0))

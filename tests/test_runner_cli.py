@@ -374,7 +374,10 @@ def test_fmu_failure_is_one_line_exit_1(tmp_path, failing_fmus):
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
     assert lines[0].startswith("error: controller: fmi2DoStep at t = 1.0 returned Discard")
     assert "injected failure" in lines[0]
-    assert not (tmp_path / "res").exists()
+    # Nothing under the final names; the rows before t = 1.0 are kept, marked partial (issue #5).
+    assert not (tmp_path / "res" / "short" / "proposed.csv").exists()
+    assert not (tmp_path / "res" / "short" / "proposed.json").exists()
+    assert (tmp_path / "res" / "short" / "proposed.partial.csv").is_file()
 
 
 def test_fatal_status_is_one_line_exit_1(tmp_path, fatal_fmus):

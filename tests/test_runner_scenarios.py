@@ -29,7 +29,8 @@ cos_amp = [0, 0, 0]
 
 
 def test_bundled_names():
-    assert S.bundled_names() == ["scenario1", "scenario2"]
+    # The paper's two scenarios, and the fault-injection example (issue: reliability).
+    assert S.bundled_names() == ["faults_example", "scenario1", "scenario2"]
 
 
 @pytest.mark.parametrize("number", [1, 2])

@@ -55,10 +55,14 @@ INPUTS: Tuple[Signal, ...] = tuple(
 )
 
 
+#: Upper bound of ``substeps``: each sub-step costs a kinematic evaluation per sample.
+MAX_SUBSTEPS = 1000
+
+
 def validate_kinematic(eps: float, substeps: int, rate_filter_time: float) -> None:
     """Checks shared by every controller's parameter set (eps is checked by the kinematics)."""
-    if not (isinstance(substeps, int) and substeps >= 1):
-        raise ValueError(f"invalid parameter substeps = {substeps!r}: must be an integer >= 1")
+    if not (isinstance(substeps, int) and 1 <= substeps <= MAX_SUBSTEPS):
+        raise ValueError(f"invalid parameter substeps = {substeps!r}: must be an integer in [1, {MAX_SUBSTEPS}]")
     check_range("rate_filter_time", rate_filter_time, 0.0, low_open=False)
 
 

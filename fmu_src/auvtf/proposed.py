@@ -19,7 +19,9 @@ Gains are multiples of the 2 x 2 identity (scalars here), as in the starting set
 
 Across a sample (see controller.py for alpha): x and Theta are linear with e_w and xi held, so
 they are advanced by their exact zero-order-hold solution; lambda is exact (``+ h e_w``) when
-not saturated and takes ``substeps`` forward-Euler steps when saturated.
+not saturated and takes ``substeps`` exponential-Euler steps when saturated (its decay rate
+K_lam + e_w^T dtau / |lambda|^2 held per sub-step; forward Euler went unstable under long
+saturation).
 """
 
 from __future__ import annotations
@@ -158,8 +160,14 @@ class TransverseFuzzyController(SampledAttitudeController):
             norm2 = ly * ly + lz * lz
             if norm2 < prm.eps_lam * prm.eps_lam:
                 break
+            # lambda_dot = -k lambda + e_w with k = K_lam + e_w^T dtau / |lambda|^2 held over the
+            # sub-step: its exact solution (exponential Euler). Forward Euler is unstable here once
+            # k dt > 2, which a long saturation (a stuck actuator) reaches.
             k = prm.K_lam + coupling / norm2
-            ly, lz = ly + dt * (-k * ly + ey), lz + dt * (-k * lz + ez)
+            kdt = k * dt
+            decay = math.exp(-kdt)
+            gain = dt if abs(kdt) < 1e-12 else (1.0 - decay) / k
+            ly, lz = decay * ly + gain * ey, decay * lz + gain * ez
         self.lam = (ly, lz)
 
     def _inner_command(self, rotation: Mat3, omega: Vec3) -> Vec2:

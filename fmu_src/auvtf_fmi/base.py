@@ -57,11 +57,30 @@ Guarantees: no Python exception ever escapes to the pythonfmu wrapper (which wou
 fmi2Fatal and kill the instance); non-finite inputs are rejected before ``on_step`` with
 ``input NAME = VALUE is not finite``; outputs are committed only if all are finite, so they never
 become NaN; any hook exception is logged as one error line and the step returns fmi2Discard.
+``doStep(t, h)`` is rejected before ``on_step`` unless ``0 < h <= max_step_size`` (class
+attribute ``MAX_STEP_SIZE``, 1e6 s; a subclass may lower ``self._h_max`` in ``on_initialize``)
+and t is finite and not before the end of the previous accepted step (relative tolerance
+``TIME_TOLERANCE``; a later t, a gap, is accepted).  Life-cycle calls out of order
+(setupExperiment or enterInitializationMode after initialization, exitInitializationMode
+outside initialization mode) are ignored, logged and make the next doStep fail once; doStep
+after terminate is rejected.
 A rejected step keeps the previous Real outputs, but not private state the hook already changed
-(compute into locals, assign at the end of ``on_step``) nor non-Real outputs set by ``set_value``.
+(compute into locals, assign at the end of ``on_step``, or put it back, as ``auvtf_fmi.models``
+does) nor non-Real outputs set by ``set_value``.
 Illegal sets (outputs, fixed parameters after initialization, unknown value references) are
 ignored, logged, and make the next doStep fail once.  Outputs declare no direct feedthrough
 (``dependencies=""``): they change only in doStep.
+
+FMU state (fmi2Get/SetFMUstate, fmi2(De)SerializeFMUstate): a plain dict, serialized as JSON,
+with the format marker :data:`STATE_FORMAT`, :data:`STATE_VERSION`, the model name and the GUID
+of the FMU (read from its modelDescription.xml), every variable value, the life-cycle phase, the
+sticky and one-shot failures, the experiment times, the end of the last step and
+``get_private_state()``.  Restoring rebuilds the model with ``on_create`` + ``on_initialize``
+when the state's parameters differ from the instance's (or the instance is not initialized), then
+calls ``set_private_state``.  A state of another model, another build (GUID) or another format
+version, or one that does not fit, is refused: one error line ``setFMUstate failed: ...``, the
+instance keeps its previous state exactly, and the next doStep returns fmi2Discard once (pythonfmu
+0.7.0 cannot return a non-OK status from fmi2SetFMUstate without killing the instance).
 
 Value references: Real inputs, Real outputs, Real parameters, then other types, each group in
 declaration order; ``modelDescription.xml`` lists variables in value-reference order.
@@ -89,6 +108,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import re
 import sys
 import uuid
 from dataclasses import dataclass
@@ -112,6 +132,10 @@ __all__ = [
     "Parameter",
     "InvalidParameter",
     "FmuBase",
+    "STATE_FORMAT",
+    "STATE_VERSION",
+    "TIME_TOLERANCE",
+    "state_mismatch",
     "tree_digest",
     "guid_from_digest",
 ]
@@ -146,6 +170,15 @@ GUID_NAMESPACE = uuid.UUID("6f1d3c1e-8a57-5d2c-9b0e-4a7c2f3e9d10")
 
 #: Environment variable through which build_fmu.py hands the source digest to ``to_xml``.
 SOURCE_DIGEST_ENV = "AUVTF_FMI_SOURCE_DIGEST"
+
+#: Marker and layout version of the FMU state dict (and of its serialized JSON).
+STATE_FORMAT = "auvtf_fmi.fmu_state"
+STATE_VERSION = 1
+#: A communication point may lie this much (relative, at least absolute 1e-9 s) before the end of
+#: the previous step without counting as time going backwards (floating-point time grids).
+TIME_TOLERANCE = 1e-9
+_INF = math.inf
+_PHASES = ("instantiated", "in initialization mode", "in step mode", "terminated")
 
 _CAUSALITIES = ("input", "output", "parameter")
 _TYPES = ("Real", "Integer", "Boolean", "String")
@@ -386,6 +419,42 @@ def _plain(x: Any) -> Any:
     raise TypeError(f"private state value of type {t.__name__} is not plain data")
 
 
+def state_mismatch(template: Any, value: Any, path: str = "state") -> Optional[str]:
+    """Where plain data ``value`` does not have the shape of ``template`` (None if it does).
+
+    Dicts need the same keys, lists the same length; numbers match numbers or None (a float
+    that is None before the first step), booleans and strings their own type.
+    """
+    if isinstance(template, dict):
+        if not isinstance(value, dict) or set(value) != set(template):
+            return f"{path}: expected the keys {sorted(template)}"
+        for key in template:
+            problem = state_mismatch(template[key], value[key], f"{path}.{key}")
+            if problem:
+                return problem
+        return None
+    if isinstance(template, list):
+        if not isinstance(value, list) or len(value) != len(template):
+            return f"{path}: expected a list of {len(template)}"
+        for i, (a, b) in enumerate(zip(template, value)):
+            problem = state_mismatch(a, b, f"{path}[{i}]")
+            if problem:
+                return problem
+        return None
+    if isinstance(template, bool):
+        return None if type(value) is bool else f"{path}: expected a boolean"
+    if isinstance(template, str):
+        return None if type(value) is str else f"{path}: expected a string"
+    if type(value) in (int, float) or value is None:
+        return None
+    return f"{path}: expected a number"
+
+
+def _time_floor(t_end: float) -> float:
+    """The earliest communication point accepted after a step that ended at t_end."""
+    return t_end - TIME_TOLERANCE * max(1.0, abs(t_end))
+
+
 #: References to FMU script module namespaces; see _compensate_findclass_decref.
 _SCRIPT_GLOBALS: list = []
 
@@ -416,12 +485,15 @@ class FmuBase(Fmi2Slave):
     #: Written into the CoSimulation element (build options passed to pythonfmu override them).
     MODEL_OPTIONS: ClassVar[dict[str, bool]] = {"canGetAndSetFMUstate": True,
                                                 "canSerializeFMUstate": True}
+    #: Largest communication step doStep accepts (s); see the module docstring.
+    MAX_STEP_SIZE: ClassVar[float] = 1e6
 
     _VARS: ClassVar[tuple[Var, ...]] = ()
     _START: ClassVar[list] = []
     _NI: ClassVar[int] = 0
     _NO: ClassVar[int] = 0
     _KIND: ClassVar[tuple[str, ...]] = ()
+    _PARAM_IDX: ClassVar[tuple[int, ...]] = ()
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         """Lay out value references once per class: Real in, Real out, Real par, the rest."""
@@ -443,6 +515,7 @@ class FmuBase(Fmi2Slave):
         cls._NI = sum(1 for v in real if v.causality == "input")
         cls._NO = sum(1 for v in real if v.causality == "output")
         cls._KIND = tuple(v.type for v in order)
+        cls._PARAM_IDX = tuple(i for i, v in enumerate(order) if v.causality == "parameter")
         cls.INPUT_NAMES = tuple(v.name for v in order[:cls._NI])
         cls.OUTPUT_NAMES = tuple(v.name for v in order[cls._NI:cls._NI + cls._NO])
 
@@ -450,14 +523,21 @@ class FmuBase(Fmi2Slave):
         """Set up all state (pythonfmu calls this again on fmi2Reset); never raises."""
         super().__init__(**kwargs)
         self.values: list = list(self._START)
-        self._phase = 0                     # 0 instantiated, 1 initialization mode, 2 step mode
+        self._phase = 0                     # index into _PHASES
         self._fail: Optional[str] = None    # sticky failure reported by every doStep
         self._pending: Optional[str] = None  # one-shot failure (illegal set) for the next doStep
         self._dirty = False                 # a tunable parameter changed since the last step
+        self._initialized = False           # on_initialize ran (the model exists)
         self._get_cache: dict[tuple, Any] = {}
         self._set_cache: dict[tuple, Any] = {}
         self.start_time = 0.0
         self.stop_time: Optional[float] = None
+        self._t_end: Optional[float] = None  # end of the last accepted step (or the start time)
+        self._t_min = -math.inf             # earliest communication point doStep accepts
+        self._h_max = float(self.MAX_STEP_SIZE)
+        self._guid: Optional[str] = None
+        self._guid_read = False
+        self._restoring = False             # set_outputs is a no-op while a state is restored
         self._dedupe_sys_path()
         try:
             self.on_create()
@@ -509,7 +589,13 @@ class FmuBase(Fmi2Slave):
         return self.values[self._NI:self._NI + self._NO]
 
     def set_outputs(self, outs: Sequence[float]) -> None:
-        """Set all Real outputs (e.g. from on_initialize); raises ValueError if any is non-finite."""
+        """Set all Real outputs (e.g. from on_initialize); raises ValueError if any is non-finite.
+
+        While an FMU state is restored (``on_initialize`` rebuilds the model) this does nothing:
+        the state's own outputs are installed afterwards.
+        """
+        if self._restoring:
+            return
         outs = [float(x) for x in outs]
         bad = self._first_nonfinite(outs, self._NI, len(outs) == self._NO)
         if bad:
@@ -550,15 +636,39 @@ class FmuBase(Fmi2Slave):
     # ----------------------------------------------------------------- FMI life cycle
     def setup_experiment(self, start_time: float, stop_time: Optional[float],
                          tolerance: Optional[float]) -> None:
-        """Remember the experiment's start and stop time."""
-        self.start_time, self.stop_time = start_time, stop_time
+        """Remember the experiment's start and stop time (only before initialization)."""
+        try:
+            if self._phase != 0:
+                self._out_of_order("fmi2SetupExperiment", "only allowed before initialization")
+                return
+            if not math.isfinite(start_time):
+                self._fail = f"fmi2SetupExperiment: startTime = {fmt_value(float(start_time))} is not finite"
+                self._log(Fmi2Status.error, self._fail)
+                return
+            self.start_time, self.stop_time = start_time, stop_time
+            self._t_end = float(start_time)
+            self._t_min = _time_floor(self._t_end)
+        except BaseException as exc:
+            self._log(Fmi2Status.error, f"setupExperiment failed: {type(exc).__name__}: {exc}")
 
     def enter_initialization_mode(self) -> None:
-        """Enter initialization mode (fixed parameters stay settable)."""
+        """Enter initialization mode (fixed parameters stay settable); only once."""
+        if self._phase != 0:
+            self._out_of_order("fmi2EnterInitializationMode",
+                               "only allowed once, before exitInitializationMode")
+            return
         self._phase = 1
+
+    def _out_of_order(self, function: str, why: str) -> None:
+        """Ignore a life-cycle call made in the wrong phase: log it, fail the next doStep once."""
+        self._pending = f"{function} ignored: {why} (the instance is {_PHASES[self._phase]})"
+        self._log(Fmi2Status.error, self._pending)
 
     def exit_initialization_mode(self) -> None:
         """Check every parameter, then run on_initialize; failures become sticky step errors."""
+        if self._phase != 1:
+            self._out_of_order("fmi2ExitInitializationMode", "only allowed in initialization mode")
+            return
         self._phase = 2
         if self._fail is not None:
             return
@@ -571,6 +681,7 @@ class FmuBase(Fmi2Slave):
                         raise InvalidParameter(var.name, v[k], reason)
             self.on_initialize()
             self._dirty = False
+            self._initialized = True
         except (InvalidParameter, ValueError) as exc:
             # The core's parameter checks raise ValueError with a user-facing message.
             self._fail = str(exc)
@@ -580,13 +691,16 @@ class FmuBase(Fmi2Slave):
             self._log(Fmi2Status.error, self._fail)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        """Check inputs, run on_step, commit outputs only if all are finite; never raises."""
+        """Check step, time and inputs, run on_step, commit outputs only if all are finite; never raises."""
         try:
             if self._fail is not None or self._pending is not None or self._phase != 2 or self._dirty:
                 msg = self._step_precondition()
                 if msg is not None:
                     self._log(Fmi2Status.error, msg)
                     return False
+            if not (0.0 < step_size <= self._h_max and self._t_min <= current_time < _INF):
+                self._log(Fmi2Status.error, self._step_problem(current_time, step_size))
+                return False
             v = self.values
             ni = self._NI
             ins = v[:ni]
@@ -607,6 +721,8 @@ class FmuBase(Fmi2Slave):
                               f"{fmt_value(current_time)}; previous outputs kept")
                     return False
             v[ni:ni + self._NO] = outs
+            t_end = self._t_end = current_time + step_size
+            self._t_min = _time_floor(t_end)
             return True
         except BaseException as exc:
             self._log(Fmi2Status.error, f"doStep at t = {fmt_value(current_time)} failed: "
@@ -621,7 +737,8 @@ class FmuBase(Fmi2Slave):
             msg, self._pending = self._pending, None
             return msg
         if self._phase != 2:
-            return "doStep called before exitInitializationMode"
+            return ("doStep called after fmi2Terminate" if self._phase == 3 else
+                    "doStep called before exitInitializationMode")
         v = self.values
         for k, var in enumerate(self._VARS):
             if var.variability == "tunable":
@@ -636,6 +753,20 @@ class FmuBase(Fmi2Slave):
             return str(exc)
         return None
 
+    def _step_problem(self, t: float, h: float) -> str:
+        """Why doStep(t, h) is rejected (called when the fast check failed)."""
+        where = f"doStep(t = {fmt_value(float(t))}, h = {fmt_value(float(h))}) rejected: "
+        if not math.isfinite(t):
+            return where + "the communication point t is not finite"
+        if not math.isfinite(h):
+            return where + "the communication step h is not finite"
+        if not h > 0.0:
+            return where + "the communication step h must be > 0"
+        if h > self._h_max:
+            return where + f"the communication step h must be <= {fmt_value(self._h_max)} s for this FMU"
+        return (where + "time goes backwards: the previous step ended at t = "
+                f"{fmt_value(self._t_end)} (restore an FMU state to go back)")
+
     def _first_nonfinite(self, xs: Sequence[Any], offset: int, length_ok: bool) -> Optional[str]:
         """Message naming the first non-finite Real in xs (vr offset), or a length mismatch."""
         if not length_ok:
@@ -647,8 +778,9 @@ class FmuBase(Fmi2Slave):
         return None
 
     def terminate(self) -> None:
-        """Run on_terminate, logging (not raising) its errors."""
+        """Run on_terminate, logging (not raising) its errors; later doSteps are rejected."""
         try:
+            self._phase = 3
             self.on_terminate()
         except BaseException as exc:
             self._log(Fmi2Status.error, f"on_terminate failed: {type(exc).__name__}: {exc}")
@@ -741,12 +873,12 @@ class FmuBase(Fmi2Slave):
                 inputs_only = False
                 if var.causality == "output":
                     problems.append(f"output {var.name} cannot be set")
-                elif var.variability == "fixed" and self._phase == 2:
+                elif var.variability == "fixed" and self._phase >= 2:
                     problems.append(f"fixed parameter {var.name} cannot be set after "
                                     "initialization")
                 else:
                     self.values[i] = self._coerce(i, x)
-                    if self._phase == 2:
+                    if self._phase >= 2:
                         self._dirty = True
             if inputs_only and kind == "Real" and len(vrs) == len(values):
                 self._remember(self._set_cache, vrs)
@@ -776,36 +908,146 @@ class FmuBase(Fmi2Slave):
             cache[key] = key
 
     # ----------------------------------------------------------------- FMU state
+    def _model_guid(self) -> Optional[str]:
+        """The GUID in the FMU's modelDescription.xml (None outside an extracted FMU); cached."""
+        if not self._guid_read:
+            self._guid_read = True
+            try:
+                if self.resources:
+                    text = (Path(self.resources).parent / "modelDescription.xml").read_text("utf-8", "replace")
+                    m = re.search(r'<fmiModelDescription[^>]*?\sguid="([^"]*)"', text)
+                    self._guid = m.group(1) if m else None
+            except OSError:
+                self._guid = None
+        return self._guid
+
     def _get_fmu_state(self) -> dict:
-        """A self-contained copy of all variables, flags and private state."""
+        """A self-contained, versioned copy of all variables, flags, times and private state."""
         try:
-            return {"model": type(self).__name__, "values": list(self.values),
-                    "phase": self._phase, "fail": self._fail, "dirty": self._dirty,
+            return {"format": STATE_FORMAT, "version": STATE_VERSION, "model": type(self).__name__,
+                    "guid": self._model_guid(), "values": list(self.values), "phase": self._phase,
+                    "initialized": self._initialized, "fail": self._fail, "pending": self._pending,
+                    "dirty": self._dirty,
+                    "start_time": self.start_time, "stop_time": self.stop_time, "t_end": self._t_end,
                     "private": _plain(self.get_private_state())}
         except BaseException as exc:
             msg = f"getFMUstate failed: {type(exc).__name__}: {exc}"
             self._log(Fmi2Status.error, msg)
             return {"invalid": msg}
 
+    def _state_problem(self, state: Any) -> Optional[str]:
+        """Why ``state`` cannot be restored into this instance (envelope and variables), or None."""
+        if not isinstance(state, dict):
+            return "not an FMU state"
+        if "invalid" in state:
+            return f"the state is unusable ({state['invalid']})"
+        if state.get("format") != STATE_FORMAT:
+            return "not an FMU state of auvtf_fmi (format marker missing)"
+        if state.get("version") != STATE_VERSION:
+            return (f"state format version {fmt_value(state.get('version'))} is not supported "
+                    f"(this FMU reads version {STATE_VERSION})")
+        me = type(self).__name__
+        if state.get("model") != me:
+            return f"the state belongs to model {fmt_value(state.get('model'))}, this FMU is {me!r}"
+        guid = self._model_guid()
+        if state.get("guid") != guid:
+            return (f"the state was saved by another build of {me} (guid {state.get('guid')}, "
+                    f"this FMU has guid {guid})")
+        values = state.get("values")
+        if not isinstance(values, list) or len(values) != len(self.values):
+            got = len(values) if isinstance(values, list) else "no"
+            return f"the state has {got} values, expected {len(self.values)}"
+        # Outputs are always finite; parameters too once initialized without error.
+        live = state.get("initialized") is True and state.get("fail") is None
+        for k, (kind, x) in enumerate(zip(self._KIND, values)):
+            ok = (type(x) in (int, float) if kind == "Real"
+                  else type(x) is int and -2 ** 31 <= x < 2 ** 31 if kind == "Integer"   # a C int
+                  else type(x) is bool if kind == "Boolean" else type(x) is str)
+            if not ok:
+                return f"value of {self._VARS[k].name} in the state is not a {kind}"
+            causality = self._VARS[k].causality
+            if kind == "Real" and not math.isfinite(x) and (causality == "output"
+                                                            or causality == "parameter" and live):
+                return f"{causality} {self._VARS[k].name} = {fmt_value(float(x))} in the state is not finite"
+        checks = (("phase", lambda x: type(x) is int and 0 <= x < len(_PHASES)),
+                  ("initialized", lambda x: type(x) is bool),
+                  ("fail", lambda x: x is None or type(x) is str),
+                  ("pending", lambda x: x is None or type(x) is str),
+                  ("dirty", lambda x: type(x) is bool),
+                  ("start_time", lambda x: type(x) in (int, float)),
+                  ("stop_time", lambda x: x is None or type(x) in (int, float)),
+                  ("t_end", lambda x: x is None or type(x) in (int, float)),
+                  ("private", lambda x: isinstance(x, dict)))
+        for key, ok in checks:
+            if key not in state or not ok(state[key]):
+                return f"entry {key!r} of the state is missing or malformed"
+        return None
+
     def _set_fmu_state(self, state: dict) -> None:
-        """Restore a state from _get_fmu_state (possibly deserialized); never raises."""
+        """Restore a state from _get_fmu_state (possibly deserialized); all or nothing, never raises.
+
+        A refused state is logged, leaves the instance exactly as it was and makes the next
+        doStep return fmi2Discard once.
+        """
         try:
-            if "invalid" in state:
-                raise ValueError(f"state is unusable ({state['invalid']})")
-            if state.get("model") != type(self).__name__ or len(state["values"]) != len(self.values):
-                raise ValueError("state belongs to another model")
-            values = [self._coerce(k, x) for k, x in enumerate(state["values"])]
-            self.set_private_state(_plain(state["private"]))
-            self.values[:] = values
-            self._phase, self._fail, self._dirty = int(state["phase"]), state["fail"], bool(state["dirty"])
-            self._pending = None
+            problem = self._state_problem(state)
+            if problem is None:
+                backup = dict(self.__dict__)
+                backup["values"] = list(self.values)
+                backup_private = _plain(self.get_private_state())
+                try:
+                    self._apply_state(state)
+                    return
+                except BaseException as exc:
+                    problem = f"{type(exc).__name__}: {exc}"
+                    self._rollback(backup, backup_private)
+            self._pending = f"setFMUstate failed: {problem}; the instance keeps its previous state"
+            self._log(Fmi2Status.error, self._pending)
         except BaseException as exc:
             self._fail = f"setFMUstate failed: {type(exc).__name__}: {exc}"
             self._log(Fmi2Status.error, self._fail)
 
+    def _apply_state(self, state: dict) -> None:
+        """Install a checked state: values, model rebuilt if its parameters differ, private state."""
+        values = [self._coerce(k, x) for k, x in enumerate(state["values"])]
+        phase, fail = state["phase"], state["fail"]
+        live = state["initialized"] and fail is None
+        same = (self._initialized and self._fail is None
+                and all(values[k] == self.values[k] for k in self._PARAM_IDX))
+        self.values = list(values)
+        self.start_time, self.stop_time = state["start_time"], state["stop_time"]
+        if live and not same:
+            self.on_create()
+            self._restoring = True
+            try:
+                self.on_initialize()        # the model of the state's parameters
+            finally:
+                self._restoring = False
+            self.values = list(values)      # whatever on_initialize set, the state's values win
+        elif not live:
+            self.on_create()
+        if live:
+            self.set_private_state(_plain(state["private"]))
+        self._phase, self._fail, self._pending = phase, fail, state["pending"]
+        self._initialized = state["initialized"]
+        self._dirty = state["dirty"]
+        t_end = state["t_end"]
+        self._t_end = None if t_end is None else float(t_end)
+        self._t_min = -math.inf if t_end is None else _time_floor(float(t_end))
+
+    def _rollback(self, backup: dict, private: dict) -> None:
+        """Put back the attributes and private state saved before a failed restore."""
+        try:
+            self.__dict__.clear()
+            self.__dict__.update(backup)
+            if self._initialized and self._fail is None:
+                self.set_private_state(private)
+        except BaseException as exc:
+            self._fail = f"setFMUstate failed and the previous state could not be put back: {exc}"
+
     @staticmethod
     def _fmu_state_to_bytes(state: dict) -> bytes:
-        """JSON bytes of a state (floats round-trip exactly via repr)."""
+        """JSON bytes of a state (floats round-trip exactly via repr; NaN as the NaN token)."""
         import json
         try:
             return json.dumps(state, separators=(",", ":")).encode("utf-8")

@@ -3,6 +3,12 @@
 Each FMU script (``AuvPlant.py``, ``TransverseFuzzyController.py``, ...) subclasses one of these
 and sets its description; the variables come from the core's signal tables and parameter
 dataclasses, so the FMU interface and the model can never disagree.
+
+Steps are all or nothing: if a step raises or its outputs are not all finite, the model's state is
+put back to what it was before the step (the glue keeps the previous outputs), so a rejected step
+leaves the instance exactly where it was. The FMU state holds the model's complete state (the
+plant's 10-vector, the controller's ``snapshot()``) plus the FMU layer's own counter; see
+docs/fmu-inputs.md for what each input accepts, repairs and rejects.
 """
 
 from __future__ import annotations
@@ -12,13 +18,16 @@ from dataclasses import fields
 from typing import Any, ClassVar, Sequence, Tuple
 
 from auvtf import plant as plant_model
-from auvtf import so3
 from auvtf.controller import INPUTS as CONTROLLER_INPUTS
 from auvtf.controller import SampledAttitudeController
 from auvtf.registry import ControllerSpec
 from auvtf.signals import Signal, parameter_fields
 
-from .base import FmuBase, Input, Output, Parameter, Var
+from .base import FmuBase, Input, Output, Parameter, Var, fmt_value, state_mismatch
+from .inputs import ROTATION_EXACT, ROTATION_REPAIRABLE, rotation_input
+
+#: Most RK4 sub-steps the plant takes in one doStep: bounds h by MAX_INTERNAL_STEPS * max_internal_step.
+MAX_INTERNAL_STEPS = 100_000
 
 #: Initial-state parameters of the plant (the state itself is never an Euler angle).
 PLANT_INITIAL = (
@@ -73,22 +82,33 @@ class PlantFmu(FmuBase):
                                           (v["omega_x0"], v["omega_y0"], v["omega_z0"]),
                                           roll_mode=params.roll_mode)
         self.model = plant_model.Remus100Attitude(params, state)
+        # At most MAX_INTERNAL_STEPS RK4 sub-steps per doStep: a huge h is refused, not a hang.
+        self._h_max = min(self.MAX_STEP_SIZE, MAX_INTERNAL_STEPS * params.max_internal_step)
         self.set_outputs(list(self.model.outputs().values()))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
-        if not h > 0.0:
-            raise ValueError(f"communication step h = {h!r} must be > 0")
         tau_y, tau_z, dx, dy, dz = self.inputs()
         model = self.model
+        y0 = model._y
         model.step(h, (tau_y, tau_z), (dx, dy, dz))
-        return list(model.outputs().values())
+        outs = list(model.outputs().values())
+        if not math.isfinite(sum(outs)) and not all(map(math.isfinite, outs)):
+            model._y = y0                   # the glue rejects the step: keep the state too
+        return outs
 
     def get_private_state(self) -> dict:
+        """The integrated 10-vector (quaternion, body rates, NED position)."""
         return {"y": list(self.model._y) if self.model is not None else None}
 
     def set_private_state(self, state: dict) -> None:
-        if self.model is not None and state.get("y") is not None:
-            self.model._y = tuple(state["y"])
+        """Restore the 10-vector; ValueError (state refused) unless it is 10 finite numbers."""
+        if self.model is None:
+            return
+        y = state.get("y")
+        if not (isinstance(y, list) and len(y) == 10
+                and all(type(x) in (int, float) and math.isfinite(x) for x in y)):
+            raise ValueError("plant state 'y' must be 10 finite numbers")
+        self.model._y = tuple(float(x) for x in y)
 
 
 def controller_variables(spec: ControllerSpec) -> Tuple[Var, ...]:
@@ -103,23 +123,65 @@ class ControllerFmu(FmuBase):
 
     def on_create(self) -> None:
         self.model: SampledAttitudeController | None = None
+        self.repairs = 0                    # rotation inputs re-projected so far
 
     def on_initialize(self) -> None:
         self.model = self.SPEC.model(params_of(self, self.SPEC.params))
         self.set_outputs(list(self.model.output_values()))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
-        if not h > 0.0:
-            raise ValueError(f"communication step h = {h!r} must be > 0")
         ins = self.inputs()
-        rotation = so3.checked_rotation((tuple(ins[0:3]), tuple(ins[3:6]), tuple(ins[6:9])))
+        rotation, err = rotation_input((tuple(ins[0:3]), tuple(ins[3:6]), tuple(ins[6:9])))
+        if err:
+            self._repaired(t, err)
         model = self.model
-        model.step(t, rotation, (ins[9], ins[10], ins[11]), ins[12], ins[13], (ins[14], ins[15]))
-        return list(model.output_values())
+        saved = model.snapshot()
+        try:
+            model.step(t, rotation, (ins[9], ins[10], ins[11]), ins[12], ins[13], (ins[14], ins[15]))
+            outs = list(model.output_values())
+        except BaseException:
+            model.restore(saved)            # all or nothing: the glue rejects the step
+            raise
+        if not math.isfinite(sum(outs)) and not all(map(math.isfinite, outs)):
+            model.restore(saved)
+        return outs
+
+    def _repaired(self, t: float, err: float) -> None:
+        """Count a re-projected rotation input; the first one is logged as a warning."""
+        if self.repairs == 0:
+            self.log_warning(f"input R11..R33 at t = {fmt_value(float(t))} was re-projected to the "
+                             f"nearest rotation (|R^T R - I| = {err:.3g}, accepted unchanged up to "
+                             f"{ROTATION_EXACT:g}, re-projected up to {ROTATION_REPAIRABLE:g}); "
+                             "further re-projections are counted and reported at terminate")
+        self.repairs += 1
+
+    def on_terminate(self) -> None:
+        if self.repairs:
+            self.log_warning(f"{self.repairs} rotation input(s) were re-projected to the nearest rotation")
 
     def get_private_state(self) -> dict:
-        return {"model": self.model.snapshot() if self.model is not None else None}
+        """The controller's ``snapshot()`` and the re-projection counter."""
+        return {"model": self.model.snapshot() if self.model is not None else None,
+                "repairs": self.repairs}
 
     def set_private_state(self, state: dict) -> None:
-        if self.model is not None and state.get("model") is not None:
-            self.model.restore(state["model"])
+        """Restore a snapshot; ValueError (state refused) if it does not fit this controller."""
+        repairs = state.get("repairs")
+        if type(repairs) is not int or repairs < 0:
+            raise ValueError("controller state 'repairs' must be a count")
+        if self.model is not None:
+            snap = state.get("model")
+            problem = state_mismatch(_plain_copy(self.model.snapshot()), snap, "controller state")
+            if problem:
+                raise ValueError(problem)
+            self.model.restore(snap)
+        self.repairs = repairs
+
+
+def _plain_copy(x: Any) -> Any:
+    """Tuples to lists, recursively (the shape a snapshot has after a JSON round trip)."""
+    if isinstance(x, (list, tuple)):
+        return [_plain_copy(v) for v in x]
+    if isinstance(x, dict):
+        return {k: _plain_copy(v) for k, v in x.items()}
+    return x
