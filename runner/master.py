@@ -428,7 +428,7 @@ class _Instance:
         return out
 
 
-def _check_overrides(target: str, ptype: type, overrides: Mapping[str, Any]) -> Dict[str, Any]:
+def check_overrides(target: str, ptype: type, overrides: Mapping[str, Any]) -> Dict[str, Any]:
     """Reject initial-state names, then validate the values with the core's dataclass."""
     overrides = dict(overrides)
     reserved = sorted(set(overrides) & set(INITIAL_STATE_PARAMETERS)) if target == "plant" else []
@@ -518,8 +518,8 @@ def _simulate(scenario: Scenario, controller: str, controller_params: Optional[M
         except ValueError as exc:
             raise UsageError(f"jacobi: {exc}") from None
     spec = controller_spec(P.check_controller(controller))
-    pover = _check_overrides("plant", PlantParams, plant_params or {})
-    cover = _check_overrides("controller", spec.params, controller_params or {})
+    pover = check_overrides("plant", PlantParams, plant_params or {})
+    cover = check_overrides("controller", spec.params, controller_params or {})
     names = tuple(column_names(controller)) + ((FAULT_COLUMN,) if faults else ())
     col = {name: i for i, name in enumerate(names)}
 

@@ -79,7 +79,7 @@ from auvtf.scenario import Scenario
 
 from . import params as P
 from .errors import SimulationError, UsageError
-from .master import INITIAL_STATE_PARAMETERS, PLANT_MODEL, fmu_file, sha256_of
+from .master import PLANT_MODEL, check_overrides, fmu_file, sha256_of
 
 SYSTEM_FILE = "OspSystemStructure.xml"
 MANIFEST_FILE = "export.json"
@@ -170,20 +170,6 @@ def setpoints_text(scenario: Scenario) -> str:
     """The ``setpoints`` parameter of ScenarioSignals.fmu: ``until theta_d psi_d`` (s, rad, rad)
     segments separated by ``;``, numbers in ``repr`` (read back bit-exactly)."""
     return "; ".join(f"{s.until!r} {s.theta_d!r} {s.psi_d!r}" for s in scenario.setpoints)
-
-
-def check_overrides(target: str, ptype: type, overrides: Mapping[str, Any]) -> Dict[str, Any]:
-    """Parameter overrides checked like the fmpy master does (names, types, values)."""
-    overrides = dict(overrides)
-    reserved = sorted(set(overrides) & set(INITIAL_STATE_PARAMETERS)) if target == PLANT else []
-    if reserved:
-        raise UsageError(f"plant parameter {reserved[0]!r} is set from the scenario's initial state "
-                         "(phi0_deg ... omega_z0_deg_s), not as an override")
-    for name in overrides:
-        if name not in P.field_types(ptype):
-            raise P.unknown_parameter(name, ptype, f"{target}: ")
-    P.validate(ptype, overrides, f"{target}: ")
-    return overrides
 
 
 def initial_values(scenario: Scenario, plant_params: Mapping[str, Any],
