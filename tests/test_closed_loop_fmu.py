@@ -50,3 +50,19 @@ def test_attitude_error_within_2eps_plus_015_after_transients(run):
         inside = (t >= start) & (t <= end)
         assert inside.any()
         assert float(np.max(e[inside])) <= BOUND, (start, end, float(np.max(e[inside])))
+
+
+@pytest.mark.parametrize("controller", ["comparison1", "comparison2"])
+@pytest.mark.parametrize("number", [1, 2])
+def test_comparison_controllers_keep_both_scenarios_finite_and_bounded(controller, number):
+    """Through the FMUs; the bound is the proposed controller's acceptance bound, which the
+    tuned comparison gains also meet (studies/results/gain_table.md)."""
+    sc = paper_scenario(number)
+    result = simulate(sc, controller)
+    assert np.all(np.isfinite(result.data))
+    t = result.columns["time"]
+    e = attitude_error(result.columns)
+    for start, end in WINDOWS[number]:
+        inside = (t >= start) & (t <= end)
+        assert float(np.max(e[inside])) <= BOUND
+    assert time_in_saturation(result.columns, sc.torque_limit) <= 3.0
