@@ -37,11 +37,11 @@ import math
 from dataclasses import dataclass
 from typing import Tuple
 
-from .controller import SampledAttitudeController, validate_kinematic
+from .controller import SampledAttitudeController, validate_controller_params
 from .plant import PlantParams, hydro_moments
-from .signals import Signal, Vec2, check_finite, check_range, param
+from .signals import Signal, Vec2, param
 from .so3 import Mat3, Vec3
-from .transverse import quaternion_signal, validate_eps
+from .transverse import quaternion_signal
 
 CHI_DEADZONE_MODES = ("input", "freeze")
 
@@ -76,11 +76,7 @@ class Comparison1Params:
     rate_filter_time: float = param(0.0, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
 
     def validate(self) -> None:
-        check_finite(self)
-        validate_eps(self.eps)
-        validate_kinematic(self.eps, self.substeps, self.rate_filter_time)
-        for name in ("K1_rates", "K1_alpha", "K2_y", "K2_z", "J0_y", "J0_z"):
-            check_range(name, getattr(self, name), 0.0)
+        validate_controller_params(self, ("K1_rates", "K1_alpha", "K2_y", "K2_z", "J0_y", "J0_z"))
 
 
 class QuatTransverseController(SampledAttitudeController):
@@ -144,13 +140,8 @@ class Comparison2Params:
     dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated")
 
     def validate(self) -> None:
-        check_finite(self)
-        validate_eps(self.eps)
-        validate_kinematic(self.eps, self.substeps, self.rate_filter_time)
-        for name in ("K1_rates", "K1_alpha", "K_w", "L", "sigma", "J0_y", "J0_z"):
-            check_range(name, getattr(self, name), 0.0)
-        for name in ("K_chi", "dtau_tol"):
-            check_range(name, getattr(self, name), 0.0, low_open=False)
+        validate_controller_params(self, ("K1_rates", "K1_alpha", "K_w", "L", "sigma", "J0_y", "J0_z"),
+                                   ("K_chi", "dtau_tol"))
         if self.chi_deadzone not in CHI_DEADZONE_MODES:
             raise ValueError(f"invalid parameter chi_deadzone = {self.chi_deadzone!r}: "
                              f"must be one of {CHI_DEADZONE_MODES}")

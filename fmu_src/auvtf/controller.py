@@ -24,9 +24,9 @@ from abc import ABC, abstractmethod
 from typing import Any, Dict, Mapping, Optional, Tuple
 
 from . import so3
-from .signals import Signal, Vec2, check_range
+from .signals import Signal, Vec2, check_finite, check_range
 from .so3 import Mat3, Vec3
-from .transverse import ErrorSignal, TransverseKinematics
+from .transverse import ErrorSignal, TransverseKinematics, validate_eps
 
 # Signals every controller outputs, in this order, before its own diagnostics.
 COMMON_OUTPUTS: Tuple[Signal, ...] = (
@@ -64,6 +64,19 @@ def validate_kinematic(eps: float, substeps: int, rate_filter_time: float) -> No
     if not (isinstance(substeps, int) and 1 <= substeps <= MAX_SUBSTEPS):
         raise ValueError(f"invalid parameter substeps = {substeps!r}: must be an integer in [1, {MAX_SUBSTEPS}]")
     check_range("rate_filter_time", rate_filter_time, 0.0, low_open=False)
+
+
+def validate_controller_params(params: Any, positive: Tuple[str, ...],
+                               nonnegative: Tuple[str, ...] = ()) -> None:
+    """The checks every controller's parameter set starts with: all floats finite, eps in
+    (0, 2 pi), substeps and rate filter admissible, then the named gains > 0 and >= 0."""
+    check_finite(params)
+    validate_eps(params.eps)
+    validate_kinematic(params.eps, params.substeps, params.rate_filter_time)
+    for name in positive:
+        check_range(name, getattr(params, name), 0.0)
+    for name in nonnegative:
+        check_range(name, getattr(params, name), 0.0, low_open=False)
 
 
 class SampledAttitudeController(ABC):

@@ -31,11 +31,11 @@ import random
 from dataclasses import dataclass
 from typing import Tuple
 
-from .controller import SampledAttitudeController, validate_kinematic
+from .controller import SampledAttitudeController, validate_controller_params
 from .it2fls import EULER_PARTITION, GRAVITY_PARTITION, INPUT_SETS, IntervalType2Fls
-from .signals import Signal, Vec2, check_finite, check_range, param
+from .signals import Signal, Vec2, check_range, param
 from .so3 import Mat3, Vec3, euler_zyx
-from .transverse import rho_signal, validate_eps
+from .transverse import rho_signal
 
 FLS_RULES = 5
 
@@ -72,13 +72,8 @@ class ProposedParams:
 
     def validate(self) -> None:
         """Raise ValueError naming the first parameter outside its admissible range."""
-        check_finite(self)
-        validate_eps(self.eps)
-        validate_kinematic(self.eps, self.substeps, self.rate_filter_time)
-        for name in ("k1", "k3", "A1", "Gamma", "eps_lam", "J0_y", "J0_z"):
-            check_range(name, getattr(self, name), 0.0)
-        for name in ("beta", "K_lam", "B", "dtau_tol"):
-            check_range(name, getattr(self, name), 0.0, low_open=False)
+        validate_controller_params(self, ("k1", "k3", "A1", "Gamma", "eps_lam", "J0_y", "J0_z"),
+                                   ("beta", "K_lam", "B", "dtau_tol"))
         check_range("width_ratio", self.width_ratio, 0.0, 1.0, high_open=False)
         if not self.k3 * self.A1 > self.B * self.B:
             raise ValueError(f"invalid parameters k3 = {self.k3!r}, A1 = {self.A1!r}, B = {self.B!r}: "
