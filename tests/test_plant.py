@@ -173,3 +173,32 @@ def test_rate_function_moments_equal_hydro_moments(roll_mode):
         # Kinematics: q_dot = 0.5 q (x) (0, omega), position rate = u0 R e1.
         r = np.array(so3.matrix_from_quat(tuple(quat)))
         assert np.allclose(d[7:10], params.u0 * r[:, 0], atol=1e-15)
+
+
+def test_locked_roll_rk4_is_the_general_rk4():
+    """The inlined locked-roll stepper is a pure speed-up: the same floats as rk4_steps over
+    rate_function, for random states, torques (roll torque included), step sizes and counts, and
+    for a whole trajectory through theta = 90 deg."""
+    from auvtf.plant import locked_roll_rk4, rate_function, rk4_steps
+    rng = np.random.default_rng(11)
+    for params in (PlantParams(), PlantParams(Jy=3.0, Jz=9.0, u0=2.0, zgW=5.0, M_qq=-50.0, N_ur=-7.0)):
+        fast, f = locked_roll_rk4(params), rate_function(params)
+        for _ in range(300):
+            quat = rng.normal(size=4)
+            quat /= np.linalg.norm(quat)
+            y = tuple(float(v) for v in quat) + (0.0,) + tuple(float(v) for v in rng.normal(scale=0.5, size=2)) \
+                + tuple(float(v) for v in rng.normal(scale=100.0, size=3))
+            tau = tuple(float(v) for v in rng.normal(scale=10.0, size=3))
+            h, n = float(rng.uniform(1e-4, 0.03)), int(rng.integers(1, 8))
+            expected = rk4_steps(f, y, tau, h, n)
+            assert all(map(math.isfinite, expected))
+            assert fast(y, tau, h, n) == expected
+    plant = Remus100Attitude(PlantParams(), initial_state())
+    f, y = rate_function(PlantParams()), plant._y
+    for k in range(600):
+        (ty, tz), (dx, dy, dz) = pitch_through_vertical(k)
+        plant.step(H, (ty, tz), (dx, dy, dz))
+        y = rk4_steps(f, y, (dx, ty + dy, tz + dz), H / 5, 5)
+        assert plant._y == y
+    with pytest.raises(ValueError, match="locked"):
+        locked_roll_rk4(PlantParams(roll_mode="free"))

@@ -262,3 +262,40 @@ def test_core_snapshot_holds_everything_that_determines_the_future(controller):
         ca, cb = step(a, k, cmd), step(b, k, cmd)
         assert bits(a.output_values()) == bits(b.output_values()) and ca == cb
         cmd = ca
+
+
+def _immutable(x):
+    if isinstance(x, tuple):
+        return all(_immutable(v) for v in x)
+    return x is None or type(x) in (bool, int, float, str)
+
+
+@pytest.mark.parametrize("controller", list(CONTROLLERS))
+def test_core_checkpoint_undoes_a_step_completely(controller):
+    """checkpoint() is a shallow copy: sound only if every state value is immutable and a
+    rolled-back step replays to the same bits (the FMU glue uses it for all-or-nothing steps)."""
+    spec = CONTROLLERS[controller]
+    m = spec.model(spec.params())
+    saturated = (15.0, -15.0)
+
+    def step(k, applied):
+        t = k * H
+        r = rotation(t)
+        m.step(t, (tuple(r[0:3]), tuple(r[3:6]), tuple(r[6:9])), (0.01, 0.1 * math.sin(t), -0.05),
+               1.0, 0.2, applied)
+        return bits(m.output_values())
+    config = {name: (v, dict(getattr(v, "__dict__", {}))) for name, v in vars(m).items()
+              if name not in m.state_fields}
+    for k in range(20):
+        step(k, saturated if k % 3 else (0.0, 0.0))
+    assert set(vars(m)) == set(config) | set(m.state_fields)
+    for name, (v, attrs) in config.items():     # the rest is configuration that step never touches
+        assert getattr(m, name) is v and dict(getattr(v, "__dict__", {})) == attrs, name
+    for name in m.state_fields:
+        assert _immutable(getattr(m, name)), f"{name} = {getattr(m, name)!r} is mutable"
+    cp = m.checkpoint()
+    first = step(20, saturated)
+    m.rollback(cp)
+    assert step(20, saturated) == first
+    m.rollback(cp)
+    assert step(20, saturated) == first and step(21, saturated) != first

@@ -162,6 +162,20 @@ class SampledAttitudeController(ABC):
         for name in self.state_fields:
             setattr(self, name, _as_tuples(state[name]))
 
+    def checkpoint(self) -> Dict[str, Any]:
+        """A cheap undo point for one ``step`` (``rollback`` returns to it).
+
+        A shallow copy of the attributes is a complete copy of the state, because every state
+        attribute holds an immutable value (floats, tuples, None) that ``step`` replaces rather
+        than mutates (a test checks this). Unlike ``snapshot`` it is not plain data.
+        """
+        return self.__dict__.copy()
+
+    def rollback(self, checkpoint: Dict[str, Any]) -> None:
+        """Return to a ``checkpoint`` of this instance (all or nothing for a failed step)."""
+        self.__dict__.clear()
+        self.__dict__.update(checkpoint)
+
     def _advance_alpha(self, h: float) -> None:
         n = self._substeps
         dt = h / n

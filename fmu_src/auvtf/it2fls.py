@@ -19,6 +19,8 @@ from dataclasses import dataclass
 from typing import Sequence, Tuple
 
 INPUT_SETS = ("gravity", "euler")
+#: Inputs of the system: [p, q, r] and two attitude components (``INPUT_SETS``).
+INPUTS = 5
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,8 @@ class IntervalType2Fls:
             raise ValueError(f"invalid parameter width_ratio = {width_ratio!r}: must be in (0, 1]")
         if rules < 1:
             raise ValueError(f"invalid parameter rules = {rules!r}: must be >= 1")
+        if not len(partition.m1) == len(partition.m2) == len(partition.m3) == INPUTS:
+            raise ValueError(f"a partition has one (m1, m2, m3) per input: {INPUTS} inputs")
         self.rules = rules
         self.width_ratio = width_ratio
         # Per rule: tuple of (center, 1/width) per input.
@@ -57,20 +61,24 @@ class IntervalType2Fls:
         self._lower_scale = 1.0 / (width_ratio * width_ratio)
 
     def basis(self, x: Sequence[float]) -> Tuple[float, ...]:
-        """The normalized Nie-Tan basis xi(x); sums to 1."""
+        """The normalized Nie-Tan basis xi(x); sums to 1.
+
+        Written out for the five inputs (the controller's hot path); ``firing_intervals`` is the
+        direct form the tests compare it with.
+        """
+        x0, x1, x2, x3, x4 = x
         exponents = []
-        for rule in self._rules:
-            a = 0.0
-            for xj, (c, inv_s) in zip(x, rule):
-                d = (xj - c) * inv_s
-                a += d * d
-            exponents.append(a)
+        for (c0, s0), (c1, s1), (c2, s2), (c3, s3), (c4, s4) in self._rules:
+            d0, d1, d2 = (x0 - c0) * s0, (x1 - c1) * s1, (x2 - c2) * s2
+            d3, d4 = (x3 - c3) * s3, (x4 - c4) * s4
+            exponents.append(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d4 * d4)
         a_min = min(exponents)
         k = self._lower_scale
+        exp = math.exp
         # f_up = exp(-a), f_lo = exp(-a k); both divided by exp(-a_min).
-        weights = [math.exp(a_min - a) + math.exp(a_min - a * k) for a in exponents]
+        weights = [exp(a_min - a) + exp(a_min - a * k) for a in exponents]
         total = math.fsum(weights)
-        return tuple(w / total for w in weights)
+        return tuple([w / total for w in weights])
 
     def firing_intervals(self, x: Sequence[float]) -> Tuple[Tuple[float, float], ...]:
         """Unnormalized (lower, upper) firing strengths per rule, by direct products (for tests)."""

@@ -170,6 +170,95 @@ def rk4_steps(f: RateFunction, y: Sequence[float], tau: Vec3, h: float, n: int) 
     return (q0, q1, q2, q3, p, q, r, x, y_, z)
 
 
+def locked_roll_rk4(params: PlantParams) -> Callable[[Sequence[float], Vec3, float, int], Tuple[float, ...]]:
+    """``rk4_steps(rate_function(params), ...)`` for roll locked (p = 0), written out in one loop.
+
+    The paper's vertical-plane plant has p = 0 always, so every p term of the rates vanishes and
+    the four stage evaluations can be inlined without the function calls and 10-tuples of the
+    general path (about 30 % of the plant's cost). Each remaining expression is the general
+    one's, term for term and in the same order, so the results are the same floats; a test
+    (``test_locked_roll_rk4_is_the_general_rk4``) holds the two paths to bit equality. The
+    ``p`` entry of the state passes through (it is 0.0).
+    """
+    if params.roll_mode != "locked":
+        raise ValueError("locked_roll_rk4 needs roll_mode = 'locked'")
+    inv_jy, inv_jz = 1.0 / params.Jy, 1.0 / params.Jz
+    u0, zgw = params.u0, params.zgW
+    m_qq, n_rr = params.M_qq, params.N_rr
+    m_q, n_r = params.M_uq * params.u0, params.N_ur * params.u0
+    sqrt = math.sqrt
+
+    def steps(y: Sequence[float], tau: Vec3, h: float, n: int) -> Tuple[float, ...]:
+        _, ty, tz = tau                     # the roll torque cannot move a locked roll
+        hh, h6 = 0.5 * h, h / 6.0
+        q0, q1, q2, q3, p, q, r, x, y_, z = y
+        for _ in range(n):
+            # Stage a at (q0..q3, q, r); gx = 2 (q1 q3 - q0 q2) is R^T e3's x (gravity moment).
+            gx = 2.0 * (q1 * q3 - q0 * q2)
+            a0 = 0.5 * (-q2 * q - q3 * r)
+            a1 = 0.5 * (q2 * r - q3 * q)
+            a2 = 0.5 * (q0 * q - q1 * r)
+            a3 = 0.5 * (q0 * r + q1 * q)
+            a5 = (m_qq * q * abs(q) + m_q * q + zgw * gx + ty) * inv_jy
+            a6 = (n_rr * r * abs(r) + n_r * r + tz) * inv_jz
+            a7 = u0 * (1.0 - 2.0 * (q2 * q2 + q3 * q3))
+            a8 = u0 * 2.0 * (q1 * q2 + q0 * q3)
+            a9 = u0 * gx
+            # Stage b at y + h/2 a.
+            s0, s1, s2, s3 = q0 + hh * a0, q1 + hh * a1, q2 + hh * a2, q3 + hh * a3
+            sq, sr = q + hh * a5, r + hh * a6
+            gx = 2.0 * (s1 * s3 - s0 * s2)
+            b0 = 0.5 * (-s2 * sq - s3 * sr)
+            b1 = 0.5 * (s2 * sr - s3 * sq)
+            b2 = 0.5 * (s0 * sq - s1 * sr)
+            b3 = 0.5 * (s0 * sr + s1 * sq)
+            b5 = (m_qq * sq * abs(sq) + m_q * sq + zgw * gx + ty) * inv_jy
+            b6 = (n_rr * sr * abs(sr) + n_r * sr + tz) * inv_jz
+            b7 = u0 * (1.0 - 2.0 * (s2 * s2 + s3 * s3))
+            b8 = u0 * 2.0 * (s1 * s2 + s0 * s3)
+            b9 = u0 * gx
+            # Stage c at y + h/2 b.
+            s0, s1, s2, s3 = q0 + hh * b0, q1 + hh * b1, q2 + hh * b2, q3 + hh * b3
+            sq, sr = q + hh * b5, r + hh * b6
+            gx = 2.0 * (s1 * s3 - s0 * s2)
+            c0 = 0.5 * (-s2 * sq - s3 * sr)
+            c1 = 0.5 * (s2 * sr - s3 * sq)
+            c2 = 0.5 * (s0 * sq - s1 * sr)
+            c3 = 0.5 * (s0 * sr + s1 * sq)
+            c5 = (m_qq * sq * abs(sq) + m_q * sq + zgw * gx + ty) * inv_jy
+            c6 = (n_rr * sr * abs(sr) + n_r * sr + tz) * inv_jz
+            c7 = u0 * (1.0 - 2.0 * (s2 * s2 + s3 * s3))
+            c8 = u0 * 2.0 * (s1 * s2 + s0 * s3)
+            c9 = u0 * gx
+            # Stage d at y + h c.
+            s0, s1, s2, s3 = q0 + h * c0, q1 + h * c1, q2 + h * c2, q3 + h * c3
+            sq, sr = q + h * c5, r + h * c6
+            gx = 2.0 * (s1 * s3 - s0 * s2)
+            d0 = 0.5 * (-s2 * sq - s3 * sr)
+            d1 = 0.5 * (s2 * sr - s3 * sq)
+            d2 = 0.5 * (s0 * sq - s1 * sr)
+            d3 = 0.5 * (s0 * sr + s1 * sq)
+            d5 = (m_qq * sq * abs(sq) + m_q * sq + zgw * gx + ty) * inv_jy
+            d6 = (n_rr * sr * abs(sr) + n_r * sr + tz) * inv_jz
+            d7 = u0 * (1.0 - 2.0 * (s2 * s2 + s3 * s3))
+            d8 = u0 * 2.0 * (s1 * s2 + s0 * s3)
+            d9 = u0 * gx
+            q0 += h6 * (a0 + 2.0 * (b0 + c0) + d0)
+            q1 += h6 * (a1 + 2.0 * (b1 + c1) + d1)
+            q2 += h6 * (a2 + 2.0 * (b2 + c2) + d2)
+            q3 += h6 * (a3 + 2.0 * (b3 + c3) + d3)
+            q += h6 * (a5 + 2.0 * (b5 + c5) + d5)
+            r += h6 * (a6 + 2.0 * (b6 + c6) + d6)
+            x += h6 * (a7 + 2.0 * (b7 + c7) + d7)
+            y_ += h6 * (a8 + 2.0 * (b8 + c8) + d8)
+            z += h6 * (a9 + 2.0 * (b9 + c9) + d9)
+            s = 1.0 / sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+            q0, q1, q2, q3 = q0 * s, q1 * s, q2 * s, q3 * s
+        return (q0, q1, q2, q3, p, q, r, x, y_, z)
+
+    return steps
+
+
 class Remus100Attitude:
     """The plant as a stepping model: hold the torques over [t, t + h] and integrate.
 
@@ -180,9 +269,12 @@ class Remus100Attitude:
     def __init__(self, params: PlantParams, state: PlantState) -> None:
         params.validate()
         self.params = params
-        self._rates = rate_function(params)
         if params.roll_mode == "locked":
             state = replace(state, omega=(0.0, state.omega[1], state.omega[2]))
+            self._rk4 = locked_roll_rk4(params)
+        else:
+            rates = rate_function(params)
+            self._rk4 = lambda y, tau, h, n: rk4_steps(rates, y, tau, h, n)
         self._y: Tuple[float, ...] = tuple(state.quat) + tuple(state.omega) + tuple(state.position)
 
     @property
@@ -202,14 +294,22 @@ class Remus100Attitude:
         """Advance by h with control (pitch, yaw) and disturbance (roll, pitch, yaw) torques held."""
         tau = (tau_disturbance[0], tau_control[0] + tau_disturbance[1], tau_control[1] + tau_disturbance[2])
         n = self.internal_steps(h)
-        self._y = rk4_steps(self._rates, self._y, tau, h / n, n)
+        self._y = self._rk4(self._y, tau, h / n, n)
 
-    def outputs(self) -> "PlantOutputs":
-        """The measured signals of the contract (rotation, quaternion with q0 >= 0, rates, ...)."""
+    def output_values(self) -> Tuple[float, ...]:
+        """The values of ``OUTPUTS``, in order: rotation, quaternion with q0 >= 0, rates, ...
+
+        The FMU's hot path; ``outputs()`` is the same sample as named fields.
+        """
         y = self._y
         quat = y[0:4] if y[0] >= 0.0 else (-y[0], -y[1], -y[2], -y[3])
         rot = so3.matrix_from_quat(quat)
-        return PlantOutputs(rot, quat, y[4:7], so3.euler_zyx(rot), y[7:10], self.params.u0)  # type: ignore[arg-type]
+        return rot[0] + rot[1] + rot[2] + quat + y[4:7] + so3.euler_zyx(rot) + y[7:10] + (self.params.u0,)
+
+    def outputs(self) -> "PlantOutputs":
+        """The measured signals of the contract as named fields."""
+        v = self.output_values()
+        return PlantOutputs((v[0:3], v[3:6], v[6:9]), v[9:13], v[13:16], v[16:19], v[19:22], v[22])  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)

@@ -141,8 +141,8 @@ class TransverseFuzzyController(SampledAttitudeController):
         else:
             decay, gain = 1.0, h * prm.Gamma
         xi = self.xi
-        self.theta_y = tuple(decay * w + gain * b * ey for w, b in zip(self.theta_y, xi))
-        self.theta_z = tuple(decay * w + gain * b * ez for w, b in zip(self.theta_z, xi))
+        self.theta_y = tuple([decay * w + gain * b * ey for w, b in zip(self.theta_y, xi)])
+        self.theta_z = tuple([decay * w + gain * b * ez for w, b in zip(self.theta_z, xi)])
         # Saturation auxiliary system.
         ly, lz = self.lam
         if math.hypot(dtau[0], dtau[1]) <= prm.dtau_tol:
@@ -168,8 +168,8 @@ class TransverseFuzzyController(SampledAttitudeController):
     def _inner_command(self, rotation: Mat3, omega: Vec3) -> Vec2:
         prm = self.params
         self.xi = xi = self.fls.basis(self.fls_input(rotation, omega))
-        d_y = sum(w * b for w, b in zip(self.theta_y, xi))
-        d_z = sum(w * b for w, b in zip(self.theta_z, xi))
+        d_y = sum([w * b for w, b in zip(self.theta_y, xi)])
+        d_z = sum([w * b for w, b in zip(self.theta_z, xi)])
         self.d_hat = (d_y, d_z)
         ey, ez = self.e_w
         return (

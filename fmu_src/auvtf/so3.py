@@ -116,8 +116,16 @@ def det3(a: Mat3) -> float:
 
 def orthonormality_error(r: Mat3) -> float:
     """Frobenius norm of R^T R - I: how far r is from a rotation's orthonormality."""
-    p = matmul_tn(r, r)
-    return math.sqrt(sum((p[i][j] - (1.0 if i == j else 0.0)) ** 2 for i in range(3) for j in range(3)))
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = r
+    # The entries of R^T R - I; it is symmetric, so the off-diagonal ones are counted twice.
+    e00 = a00 * a00 + a10 * a10 + a20 * a20 - 1.0
+    e11 = a01 * a01 + a11 * a11 + a21 * a21 - 1.0
+    e22 = a02 * a02 + a12 * a12 + a22 * a22 - 1.0
+    e01 = a00 * a01 + a10 * a11 + a20 * a21
+    e02 = a00 * a02 + a10 * a12 + a20 * a22
+    e12 = a01 * a02 + a11 * a12 + a21 * a22
+    e01, e02, e12 = e01 * e01, e02 * e02, e12 * e12
+    return math.sqrt(e00 * e00 + e01 + e02 + e01 + e11 * e11 + e12 + e02 + e12 + e22 * e22)
 
 
 # --- exponential and logarithm --------------------------------------------------------------

@@ -84,14 +84,14 @@ class PlantFmu(FmuBase):
         self.model = plant_model.Remus100Attitude(params, state)
         # At most MAX_INTERNAL_STEPS RK4 sub-steps per doStep: a huge h is refused, not a hang.
         self._h_max = min(self.MAX_STEP_SIZE, MAX_INTERNAL_STEPS * params.max_internal_step)
-        self.set_outputs(list(self.model.outputs().values()))
+        self.set_outputs(list(self.model.output_values()))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
         tau_y, tau_z, dx, dy, dz = self.inputs()
         model = self.model
         y0 = model._y
         model.step(h, (tau_y, tau_z), (dx, dy, dz))
-        outs = list(model.outputs().values())
+        outs = list(model.output_values())
         if not math.isfinite(sum(outs)) and not all(map(math.isfinite, outs)):
             model._y = y0                   # the glue rejects the step: keep the state too
         return outs
@@ -130,20 +130,20 @@ class ControllerFmu(FmuBase):
         self.set_outputs(list(self.model.output_values()))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
-        ins = self.inputs()
-        rotation, err = rotation_input((tuple(ins[0:3]), tuple(ins[3:6]), tuple(ins[6:9])))
+        r11, r12, r13, r21, r22, r23, r31, r32, r33, p, q, r, theta_d, psi_d, ty, tz = self.inputs()
+        rotation, err = rotation_input(((r11, r12, r13), (r21, r22, r23), (r31, r32, r33)))
         if err:
             self._repaired(t, err)
         model = self.model
-        saved = model.snapshot()
+        saved = model.checkpoint()
         try:
-            model.step(t, rotation, (ins[9], ins[10], ins[11]), ins[12], ins[13], (ins[14], ins[15]))
+            model.step(t, rotation, (p, q, r), theta_d, psi_d, (ty, tz))
             outs = list(model.output_values())
         except BaseException:
-            model.restore(saved)            # all or nothing: the glue rejects the step
+            model.rollback(saved)           # all or nothing: the glue rejects the step
             raise
         if not math.isfinite(sum(outs)) and not all(map(math.isfinite, outs)):
-            model.restore(saved)
+            model.rollback(saved)
         return outs
 
     def _repaired(self, t: float, err: float) -> None:
