@@ -301,10 +301,14 @@ class Remus100Attitude:
 
         The FMU's hot path; ``outputs()`` is the same sample as named fields.
         """
-        y = self._y
-        quat = y[0:4] if y[0] >= 0.0 else (-y[0], -y[1], -y[2], -y[3])
-        rot = so3.matrix_from_quat(quat)
-        return rot[0] + rot[1] + rot[2] + quat + y[4:7] + so3.euler_zyx(rot) + y[7:10] + (self.params.u0,)
+        q0, q1, q2, q3, p, q, r, x, y, z = self._y
+        if q0 < 0.0:
+            q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+        rot = so3.matrix_from_quat((q0, q1, q2, q3))
+        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+        phi, theta, psi = so3.euler_zyx(rot)
+        return (r00, r01, r02, r10, r11, r12, r20, r21, r22, q0, q1, q2, q3, p, q, r, phi, theta, psi,
+                x, y, z, self.params.u0)
 
     def outputs(self) -> "PlantOutputs":
         """The measured signals of the contract as named fields."""

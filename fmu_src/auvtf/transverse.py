@@ -54,22 +54,15 @@ class TransverseKinematics:
         self.eps = eps
         self.alpha_d = alpha_d
         self._f_d = transverse_rotation(alpha_d, eps)
+        self._omega_x, self._sin_eps = transverse_omega(0.0, eps)[0:2]   # 1 - cos eps, sin eps
 
     def error(self, r_e: Mat3, alpha: float, rho_prev: Optional[Vec3] = None) -> Tuple[Vec3, Mat3]:
         """(rho, G) for the attitude error R_e and the virtual state alpha."""
-        g = so3.matmul_tn(self._f_d, transverse_rotation(alpha, self.eps))
-        z = so3.matmul_nt(r_e, g)
-        return so3.log(z, rho_prev), g
+        return self._error(r_e, math.sin(alpha), math.cos(alpha), rho_prev)
 
     def jacobian(self, g: Mat3, alpha: float) -> Mat3:
         """E = G [e2, e3, -Omega(alpha)], the input matrix of rho's dynamics."""
-        ox, oy, oz = transverse_omega(alpha, self.eps)
-        (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = g
-        return (
-            (g01, g02, -(g00 * ox + g01 * oy + g02 * oz)),
-            (g11, g12, -(g10 * ox + g11 * oy + g12 * oz)),
-            (g21, g22, -(g20 * ox + g21 * oy + g22 * oz)),
-        )
+        return self._jacobian(g, math.sin(alpha), math.cos(alpha))
 
     @staticmethod
     def drift(g: Mat3, roll_rate: float) -> Vec3:
@@ -79,12 +72,30 @@ class TransverseKinematics:
     def control(self, r_e: Mat3, alpha: float, roll_rate: float, gain: Vec3,
                 error_of: ErrorSignal, rho_prev: Optional[Vec3] = None) -> Tuple[Vec3, Vec3, Mat3]:
         """(u, rho, E) with u = E^-1 (-diag(gain) error_of(rho) - mu) = [omega_y_c, omega_z_c, alpha_dot]."""
-        rho, g = self.error(r_e, alpha, rho_prev)
+        sin_a, cos_a = math.sin(alpha), math.cos(alpha)
+        rho, g = self._error(r_e, sin_a, cos_a, rho_prev)
         e = error_of(rho)
         mu = self.drift(g, roll_rate)
         rhs = (-gain[0] * e[0] - mu[0], -gain[1] * e[1] - mu[1], -gain[2] * e[2] - mu[2])
-        jac = self.jacobian(g, alpha)
+        jac = self._jacobian(g, sin_a, cos_a)
         return so3.solve3(jac, rhs), rho, jac
+
+    # The same as transverse_rotation / transverse_omega, with sin and cos of alpha computed once
+    # per evaluation and those of eps once per instance (the controllers' hot path).
+    def _error(self, r_e: Mat3, sin_a: float, cos_a: float, rho_prev: Optional[Vec3]) -> Tuple[Vec3, Mat3]:
+        eps = self.eps
+        g = so3.matmul_tn(self._f_d, so3.exp((0.0, eps * sin_a, eps * cos_a)))
+        z = so3.matmul_nt(r_e, g)
+        return so3.log(z, rho_prev), g
+
+    def _jacobian(self, g: Mat3, sin_a: float, cos_a: float) -> Mat3:
+        ox, oy, oz = self._omega_x, cos_a * self._sin_eps, -sin_a * self._sin_eps
+        (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = g
+        return (
+            (g01, g02, -(g00 * ox + g01 * oy + g02 * oz)),
+            (g11, g12, -(g10 * ox + g11 * oy + g12 * oz)),
+            (g21, g22, -(g20 * ox + g21 * oy + g22 * oz)),
+        )
 
 
 def rho_signal(rho: Vec3) -> Vec3:
