@@ -235,12 +235,31 @@ class LoopClock:
     def __init__(self) -> None:
         self.first: Optional[Tuple[int, float]] = None
         self.last: Optional[Tuple[int, float]] = None
+        self.marks: List[Tuple[int, float]] = []     # every report: (rows done, CPU time)
 
     def __call__(self, done: int, total: int) -> None:
+        now = time.process_time()
+        self.marks.append((done, now))
         if self.first is None:
-            self.first = (done, time.process_time())
+            self.first = (done, now)
         elif done == total:
-            self.last = (done, time.process_time())
+            self.last = (done, now)
+
+    def late_over_early(self) -> float:
+        """CPU time per step of the last quarter of the run over that of its second quarter.
+
+        The growth within one run (the first quarter holds the start transient, so it is left
+        out); 1.0 = no slow-down as simulated time advances.
+        """
+        if len(self.marks) < 8:
+            return float("nan")
+        total = self.marks[-1][0]
+
+        def rate(lo: float, hi: float) -> float:
+            pts = [m for m in self.marks if lo * total <= m[0] <= hi * total]
+            (d0, c0), (d1, c1) = pts[0], pts[-1]
+            return (c1 - c0) / (d1 - d0)
+        return rate(0.75, 1.0) / rate(0.25, 0.5)
 
     def cpu(self) -> float:
         if self.first is None or self.last is None or self.last[0] <= self.first[0]:
@@ -262,7 +281,7 @@ def sample_fmpy(sc: Any, controller: str, fmu_dir: Path, algorithm: str = "gauss
     clock = LoopClock()
     r, wall, cpu = _timed(lambda: master.simulate(sc, controller, None, None, algorithm, clock, fmu_dir))
     return {"wall": r.wall_time, "loop": r.loop_time, "outer": wall, "cpu": cpu, "loop_cpu": clock.cpu(),
-            "steps": r.steps}
+            "late_over_early": clock.late_over_early(), "steps": r.steps}
 
 
 def sample_libcosim(sc: Any, controller: str, fmu_dir: Path) -> Dict[str, float]:
@@ -270,7 +289,7 @@ def sample_libcosim(sc: Any, controller: str, fmu_dir: Path) -> Dict[str, float]
     clock = LoopClock()
     r, wall, cpu = _timed(lambda: run_libcosim(sc, controller, progress=clock, fmu_dir=fmu_dir))
     return {"wall": r.wall_time, "loop": r.loop_time, "outer": wall, "cpu": cpu, "loop_cpu": clock.cpu(),
-            "steps": r.steps}
+            "late_over_early": clock.late_over_early(), "steps": r.steps}
 
 
 #: Runs one command and reports getrusage(RUSAGE_CHILDREN) for it. Why a launcher: Linux's
@@ -821,7 +840,7 @@ class Suite:
     def linearity(self, sc: Any, real: Path) -> Dict[str, List[Dict[str, float]]]:
         factors = (1, 4) if self.args.quick else (1, 4, 16)
         out: Dict[str, List[Dict[str, float]]] = {str(f): [] for f in factors}
-        for r in range(max(self.few, 1)):
+        for r in range(self.repeat):    # interleaved, like the whole runs
             for f in factors:
                 out[str(f)].append(sample_fmpy(replace(sc, stop_time=sc.stop_time * f), "proposed", real))
         return out
@@ -911,7 +930,9 @@ class Suite:
         L.append("| cost grows linearly with simulated time (per-step time within "
                  f"+-{LINEAR_TOLERANCE:.0%} of 1x) | " + ", ".join(f"{f}x: {r:.2f}" for f, r in ratios.items())
                  + " x the 1x per-step time (CPU time: "
-                 + ", ".join(f"{f}x: {per_cpu[f] / per_cpu['1']:.2f}" for f in ratios) + f") | {verdict(ok)} |")
+                 + ", ".join(f"{f}x: {per_cpu[f] / per_cpu['1']:.2f}" for f in ratios)
+                 + "; within the longest run, last quarter / second quarter: "
+                 + f"{med([x['late_over_early'] for x in lin[max(lin, key=int)]]):.2f}) | {verdict(ok)} |")
         L.append("")
 
         # --- whole runs
@@ -1058,12 +1079,20 @@ class Suite:
         # --- linearity
         L += ["## Growth with simulated time (fmpy, proposed)", "",
               "| duration | steps | wall (s) | stepping loop (s) | loop per step (us) | per step / 1x "
-              "| loop CPU per step (us) | CPU per step / 1x |", "|---|---|---|---|---|---|---|---|"]
+              "| loop CPU per step (us) | CPU per step / 1x | within the run: last / second quarter |",
+              "|---|---|---|---|---|---|---|---|---|"]
         for f, xs in lin.items():
             st = xs[0]["steps"]
             L.append(f"| {f} x {d['stop_time']:g} s | {st} | {spread([x['wall'] for x in xs])} | "
                      f"{spread([x['loop'] for x in xs])} | {per[f] * us:.1f} | {per[f] / per['1']:.2f} "
-                     f"| {per_cpu[f] * us:.1f} | {per_cpu[f] / per_cpu['1']:.2f} |")
+                     f"| {per_cpu[f] * us:.1f} | {per_cpu[f] / per_cpu['1']:.2f} "
+                     f"| {med([x['late_over_early'] for x in xs]):.2f} |")
+        L += ["", "Medians of the interleaved repeats; the last column is the CPU time per step of the "
+              "last quarter of a run over that of its second quarter. On this virtual machine identical "
+              "runs, and the quarters of one run, vary by up to +-20 % in time (the host's load, "
+              "invisible as steal time), and every ratio here carries that noise. "
+              "`benchmarks/bench_instructions.py` counts the executed instructions per step with "
+              "valgrind instead, which does not vary from run to run."]
         if d["quick"]:
             L.append("")
             L.append("(`--quick`: 16x skipped.)")
