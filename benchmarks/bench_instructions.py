@@ -1,7 +1,7 @@
 """Instructions per communication step, counted by valgrind: a cost measure without timing noise.
 
 Wall and CPU times on a shared virtual machine vary by +-20 % between identical runs (the host's
-load). The number of executed machine instructions does not: it is the same on every run, so it
+load). The number of executed machine instructions barely does (~0.1 %, hash seeds and the like), so it
 shows small changes of the per-step cost and whether that cost changes as simulated time
 advances. It is not a time (instructions per second differ between code paths), so use it to
 compare versions and phases of a run, and the timed suite (``bench_suite.py``) for the targets.

@@ -1092,7 +1092,7 @@ class Suite:
               "runs, and the quarters of one run, vary by up to +-20 % in time (the host's load, "
               "invisible as steal time), and every ratio here carries that noise. "
               "`benchmarks/bench_instructions.py` counts the executed instructions per step with "
-              "valgrind instead, which does not vary from run to run."]
+              "valgrind instead, which repeats to within ~0.1 %."]
         if d["quick"]:
             L.append("")
             L.append("(`--quick`: 16x skipped.)")
