@@ -299,3 +299,19 @@ def test_core_checkpoint_undoes_a_step_completely(controller):
     assert step(20, saturated) == first
     m.rollback(cp)
     assert step(20, saturated) == first and step(21, saturated) != first
+
+
+def test_plant_state_with_a_roll_rate_is_refused_while_roll_is_locked(instance):
+    """The locked-roll integrator takes p = 0 as given, so a state with p != 0 must not get in."""
+    plant = instance("AuvPlant", "p")
+    run(plant, 0, 3)
+    doc = json.loads(plant.fmu.serializeFMUstate(plant.fmu.getFMUstate()))
+    assert doc["private"]["y"][4] == 0.0
+    doc["private"]["y"][4] = 0.3
+    before = outputs(plant)
+    bad = plant.fmu.deSerializeFMUstate(json.dumps(doc).encode())
+    plant.fmu.setFMUstate(bad)
+    plant.fmu.freeFMUstate(bad)
+    lines = [m for s, m in plant.messages if s == 3]
+    assert len(lines) == 1 and "roll rate p = 0.3 but roll is locked" in lines[0], lines
+    assert outputs(plant) == before

@@ -101,13 +101,17 @@ class PlantFmu(FmuBase):
         return {"y": list(self.model._y) if self.model is not None else None}
 
     def set_private_state(self, state: dict) -> None:
-        """Restore the 10-vector; ValueError (state refused) unless it is 10 finite numbers."""
+        """Restore the 10-vector; ValueError (state refused) unless it is 10 finite numbers (and
+        p = 0 with roll locked)."""
         if self.model is None:
             return
         y = state.get("y")
         if not (isinstance(y, list) and len(y) == 10
                 and all(type(x) in (int, float) and math.isfinite(x) for x in y)):
             raise ValueError("plant state 'y' must be 10 finite numbers")
+        if self.model.params.roll_mode == "locked" and y[4] != 0.0:
+            # The locked-roll integrator takes p = 0 as given (auvtf.plant.locked_roll_rk4).
+            raise ValueError(f"plant state 'y' has roll rate p = {fmt_value(float(y[4]))} but roll is locked")
         self.model._y = tuple(float(x) for x in y)
 
 
