@@ -202,3 +202,16 @@ def test_locked_roll_rk4_is_the_general_rk4():
         assert plant._y == y
     with pytest.raises(ValueError, match="locked"):
         locked_roll_rk4(PlantParams(roll_mode="free"))
+
+
+def test_locked_roll_keeps_p_zero_whatever_state_is_given():
+    """With roll locked p = 0 by definition (the locked-roll integrator relies on it)."""
+    state = PlantState(so3.quat_from_matrix(so3.from_euler_zyx(0.0, 0.4, 0.1)), (0.7, 0.1, -0.2))
+    plant = Remus100Attitude(PlantParams(), state)
+    assert plant.state.omega == (0.0, 0.1, -0.2)
+    plant.state = state
+    assert plant.state.omega == (0.0, 0.1, -0.2)
+    plant.step(H, (1.0, 0.5), (0.3, 0.0, 0.0))
+    assert plant.state.omega[0] == 0.0
+    free = Remus100Attitude(PlantParams(roll_mode="free"), state)
+    assert free.state.omega == (0.7, 0.1, -0.2)

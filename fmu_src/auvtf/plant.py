@@ -13,7 +13,7 @@ every internal step. The prototype measured this at 3e-8 rad (0.01 s), 6e-8 rad 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Callable, Sequence, Tuple
 
 from . import so3
@@ -270,12 +270,11 @@ class Remus100Attitude:
         params.validate()
         self.params = params
         if params.roll_mode == "locked":
-            state = replace(state, omega=(0.0, state.omega[1], state.omega[2]))
             self._rk4 = locked_roll_rk4(params)
         else:
             rates = rate_function(params)
             self._rk4 = lambda y, tau, h, n: rk4_steps(rates, y, tau, h, n)
-        self._y: Tuple[float, ...] = tuple(state.quat) + tuple(state.omega) + tuple(state.position)
+        self.state = state
 
     @property
     def state(self) -> PlantState:
@@ -284,7 +283,11 @@ class Remus100Attitude:
 
     @state.setter
     def state(self, value: PlantState) -> None:
-        self._y = tuple(value.quat) + tuple(value.omega) + tuple(value.position)
+        """Set the state; with roll locked the roll rate is taken as 0 (p = 0 by definition)."""
+        omega = tuple(value.omega)
+        if self.params.roll_mode == "locked":
+            omega = (0.0, omega[1], omega[2])
+        self._y: Tuple[float, ...] = tuple(value.quat) + omega + tuple(value.position)
 
     def internal_steps(self, h: float) -> int:
         """Number of equal RK4 sub-steps used for a communication step h."""
