@@ -29,13 +29,22 @@ from .so3 import Mat3, Vec3
 
 def transverse_rotation(alpha: float, eps: float) -> Mat3:
     """f(alpha): the rotation by eps about the unit axis [0, sin alpha, cos alpha]."""
-    return so3.exp((0.0, eps * math.sin(alpha), eps * math.cos(alpha)))
+    return _rotation(math.sin(alpha), math.cos(alpha), eps)
 
 
 def transverse_omega(alpha: float, eps: float) -> Vec3:
     """Omega(alpha) = vee(f(alpha)^T df/dalpha)."""
-    se = math.sin(eps)
-    return (1.0 - math.cos(eps), math.cos(alpha) * se, -math.sin(alpha) * se)
+    return _omega(math.sin(alpha), math.cos(alpha), 1.0 - math.cos(eps), math.sin(eps))
+
+
+# The two above from sin/cos of alpha (and of eps), so that the kinematics' hot path computes
+# each of them once per evaluation (and those of eps once per instance).
+def _rotation(sin_a: float, cos_a: float, eps: float) -> Mat3:
+    return so3.exp((0.0, eps * sin_a, eps * cos_a))
+
+
+def _omega(sin_a: float, cos_a: float, one_minus_cos_eps: float, sin_eps: float) -> Vec3:
+    return (one_minus_cos_eps, cos_a * sin_eps, -sin_a * sin_eps)
 
 
 ErrorSignal = Callable[[Vec3], Vec3]
@@ -54,7 +63,7 @@ class TransverseKinematics:
         self.eps = eps
         self.alpha_d = alpha_d
         self._f_d = transverse_rotation(alpha_d, eps)
-        self._omega_x, self._sin_eps = transverse_omega(0.0, eps)[0:2]   # 1 - cos eps, sin eps
+        self._one_minus_cos_eps, self._sin_eps = 1.0 - math.cos(eps), math.sin(eps)
 
     def error(self, r_e: Mat3, alpha: float, rho_prev: Optional[Vec3] = None) -> Tuple[Vec3, Mat3]:
         """(rho, G) for the attitude error R_e and the virtual state alpha."""
@@ -80,16 +89,13 @@ class TransverseKinematics:
         jac = self._jacobian(g, sin_a, cos_a)
         return so3.solve3(jac, rhs), rho, jac
 
-    # The same as transverse_rotation / transverse_omega, with sin and cos of alpha computed once
-    # per evaluation and those of eps once per instance (the controllers' hot path).
     def _error(self, r_e: Mat3, sin_a: float, cos_a: float, rho_prev: Optional[Vec3]) -> Tuple[Vec3, Mat3]:
-        eps = self.eps
-        g = so3.matmul_tn(self._f_d, so3.exp((0.0, eps * sin_a, eps * cos_a)))
+        g = so3.matmul_tn(self._f_d, _rotation(sin_a, cos_a, self.eps))
         z = so3.matmul_nt(r_e, g)
         return so3.log(z, rho_prev), g
 
     def _jacobian(self, g: Mat3, sin_a: float, cos_a: float) -> Mat3:
-        ox, oy, oz = self._omega_x, cos_a * self._sin_eps, -sin_a * self._sin_eps
+        ox, oy, oz = _omega(sin_a, cos_a, self._one_minus_cos_eps, self._sin_eps)
         (g00, g01, g02), (g10, g11, g12), (g20, g21, g22) = g
         return (
             (g01, g02, -(g00 * ox + g01 * oy + g02 * oz)),
