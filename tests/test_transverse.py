@@ -54,9 +54,25 @@ def test_E_invertible_with_det_minus_one_minus_cos_eps(eps):
 
 
 def test_eps_outside_open_interval_rejected():
-    for bad in (0.0, -0.1, 2 * math.pi, 7.0, math.nan):
+    """The kinematics take a signed eps (eq. 19): 0 < abs(eps) < 2 pi."""
+    for bad in (0.0, -0.0, 2 * math.pi, -2 * math.pi, 7.0, -7.0, math.nan):
         with pytest.raises(ValueError, match="eps"):
             TransverseKinematics(bad, 0.0)
+
+
+def test_negative_eps_is_alpha_shifted_by_pi():
+    """f_(-eps)(a) = f_eps(a + pi), so flipping eps's sign equals shifting alpha and alpha_d by pi:
+    rho and E of the two descriptions agree."""
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        eps, alpha, alpha_d = rng.uniform(0.01, 3.0), rng.uniform(-4, 4), rng.uniform(-4, 4)
+        r_e = so3.exp(tuple(rng.normal(size=3) * 0.7))
+        neg, shifted = TransverseKinematics(-eps, alpha_d), TransverseKinematics(eps, alpha_d + math.pi)
+        rho_n, g_n = neg.error(r_e, alpha)
+        rho_s, g_s = shifted.error(r_e, alpha + math.pi)
+        assert np.allclose(rho_n, rho_s, atol=1e-12)
+        # E = G [e2, e3, -Omega]: e2, e3 columns and the alpha column agree as well.
+        assert np.allclose(arr(neg.jacobian(g_n, alpha)), arr(shifted.jacobian(g_s, alpha + math.pi)), atol=1e-12)
 
 
 def test_z_dot_equals_z_hat_E_u_plus_mu_by_finite_differences():

@@ -95,9 +95,10 @@ def simulate(scenario: Scenario, controller: str = "proposed",
             # controller gets the torque applied over the previous interval, as in Gauss-Seidel.
             applied = scenario.saturate(command_older)
             command_older = command_prev
-            command_prev = ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev)
+            command_prev = ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev,
+                                     jacobi_time(k + 1, step_ns) - t)
         else:
-            applied = scenario.saturate(ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev))
+            applied = scenario.saturate(ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev, h))
         dist = scenario.disturbance(t)
         rows.append((t,) + y.values() + ctrl.output_values()
                     + (theta_d, psi_d, applied[0], applied[1], dist[0], dist[1], dist[2]))

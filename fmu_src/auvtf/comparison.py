@@ -37,7 +37,7 @@ import math
 from dataclasses import dataclass
 from typing import Tuple
 
-from .controller import SampledAttitudeController, validate_controller_params
+from .controller import SampledAttitudeController, SharedControllerParams, validate_controller_params
 from .plant import PlantParams, hydro_moments
 from .signals import Signal, Vec2, param
 from .so3 import Mat3, Vec3
@@ -59,21 +59,17 @@ def _b_e_transpose_v(jac: Mat3, v: Vec3) -> Vec2:
 
 
 @dataclass(frozen=True)
-class Comparison1Params:
-    """Gains of Comparison 1: model-and-control.md section 6, with K2 = diag(12.4, 23.5) raised to
-    diag(37.2, 35.25) by the same gain study as the proposed controller (studies/)."""
+class Comparison1Params(SharedControllerParams):
+    """Gains of Comparison 1: model-and-control.md section 6, retuned by the same gain study as
+    the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
 
-    eps: float = param(0.1, "rad", "transverse parameter, in (0, 2 pi)")
+    eps_sign: str = param("positive", "", "sign of eps: 'positive' (default: the reconstruction uses a "
+                          "fixed eps), 'negative', or 'rule' (eq. 19 of the proposed controller)")
+
     K1_rates: float = param(0.21, "1/s", "kinematic gain on v_R, rate components (K1[0,0], K1[1,1])")
     K1_alpha: float = param(0.07, "1/s", "kinematic gain on v_R, alpha component (K1[2,2])")
     K2_y: float = param(37.2, "N.m.s", "pitch rate-error gain K2[0,0]")
     K2_z: float = param(35.25, "N.m.s", "yaw rate-error gain K2[1,1]")
-    alpha_d: float = param(math.pi / 2.0, "rad", "reference of the virtual state alpha")
-    alpha0: float = param(0.15, "rad", "initial virtual state alpha(0)")
-    J0_y: float = param(3.45 + 4.88, "kg.m2", "nominal pitch inertia")
-    J0_z: float = param(3.45 + 4.88, "kg.m2", "nominal yaw inertia")
-    substeps: int = param(1, "", "forward-Euler sub-steps of alpha per sample")
-    rate_filter_time: float = param(0.0, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
 
     def validate(self) -> None:
         validate_controller_params(self, ("K1_rates", "K1_alpha", "K2_y", "K2_z", "J0_y", "J0_z"))
@@ -92,10 +88,8 @@ class QuatTransverseController(SampledAttitudeController):
     def __init__(self, params: Comparison1Params = Comparison1Params(),
                  nominal: PlantParams = PlantParams()) -> None:
         params.validate()
-        super().__init__(eps=params.eps, alpha_d=params.alpha_d, alpha0=params.alpha0,
-                         kinematic_gain=(params.K1_rates, params.K1_rates, params.K1_alpha),
-                         error_of=quaternion_signal, substeps=params.substeps,
-                         rate_filter_time=params.rate_filter_time)
+        super().__init__(params, kinematic_gain=(params.K1_rates, params.K1_rates, params.K1_alpha),
+                         error_of=quaternion_signal)
         self.params = params
         self.nominal = nominal
         self.v_r: Vec3 = (0.0, 0.0, 0.0)
@@ -119,11 +113,13 @@ class QuatTransverseController(SampledAttitudeController):
 
 
 @dataclass(frozen=True)
-class Comparison2Params:
-    """Gains of Comparison 2: model-and-control.md section 6, with K1_alpha 0.07 -> 0.28 and
-    K_w 5 -> 2.5 from the same gain study as the proposed controller (studies/)."""
+class Comparison2Params(SharedControllerParams):
+    """Gains of Comparison 2: model-and-control.md section 6, retuned by the same gain study as
+    the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
 
-    eps: float = param(0.1, "rad", "transverse parameter, in (0, 2 pi)")
+    eps_sign: str = param("positive", "", "sign of eps: 'positive' (default: the reconstruction uses a "
+                          "fixed eps), 'negative', or 'rule' (eq. 19 of the proposed controller)")
+
     K1_rates: float = param(0.21, "1/s", "kinematic gain on v_R, rate components")
     K1_alpha: float = param(0.28, "1/s", "kinematic gain on v_R, alpha component")
     K_w: float = param(2.5, "N.m.s", "rate-error gain K_w (times I)")
@@ -131,12 +127,6 @@ class Comparison2Params:
     K_chi: float = param(2.0, "1/s", "auxiliary system decay K_chi (times I)")
     sigma: float = param(1e-3, "1", "auxiliary system dead-zone radius sigma")
     chi_deadzone: str = param("input", "", "inside |chi| < sigma: 'input' (chi_dot = -K_chi chi + dtau) or 'freeze'")
-    alpha_d: float = param(math.pi / 2.0, "rad", "reference of the virtual state alpha")
-    alpha0: float = param(0.15, "rad", "initial virtual state alpha(0)")
-    J0_y: float = param(3.45 + 4.88, "kg.m2", "nominal pitch inertia")
-    J0_z: float = param(3.45 + 4.88, "kg.m2", "nominal yaw inertia")
-    substeps: int = param(1, "", "forward-Euler sub-steps of alpha and chi per sample")
-    rate_filter_time: float = param(0.0, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
     dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated")
 
     def validate(self) -> None:
@@ -161,10 +151,8 @@ class ObserverAuxController(SampledAttitudeController):
 
     def __init__(self, params: Comparison2Params = Comparison2Params()) -> None:
         params.validate()
-        super().__init__(eps=params.eps, alpha_d=params.alpha_d, alpha0=params.alpha0,
-                         kinematic_gain=(params.K1_rates, params.K1_rates, params.K1_alpha),
-                         error_of=quaternion_signal, substeps=params.substeps,
-                         rate_filter_time=params.rate_filter_time)
+        super().__init__(params, kinematic_gain=(params.K1_rates, params.K1_rates, params.K1_alpha),
+                         error_of=quaternion_signal)
         self.params = params
         self.v_r: Vec3 = (0.0, 0.0, 0.0)
         self.s: Vec2 = (0.0, 0.0)
@@ -200,12 +188,14 @@ class ObserverAuxController(SampledAttitudeController):
 
     def _inner_command(self, rotation: Mat3, omega: Vec3) -> Vec2:
         prm = self.params
+        # The observer runs on the measured rates (the law may act on predicted ones).
+        measured = self.measured_omega
         if self._first:
             # Start the observer at d_hat(0) = 0 (s(0) = -L J0 omega(0)).
-            self.s = (-prm.L * prm.J0_y * omega[1], -prm.L * prm.J0_z * omega[2])
+            self.s = (-prm.L * prm.J0_y * measured[1], -prm.L * prm.J0_z * measured[2])
             self._first = False
-        self._rates_prev = (omega[1], omega[2])
-        self.d_hat = (self.s[0] + prm.L * prm.J0_y * omega[1], self.s[1] + prm.L * prm.J0_z * omega[2])
+        self._rates_prev = (measured[1], measured[2])
+        self.d_hat = (self.s[0] + prm.L * prm.J0_y * measured[1], self.s[1] + prm.L * prm.J0_z * measured[2])
         self.v_r = quaternion_signal(self.rho)
         cross = _b_e_transpose_v(self.jac, self.v_r)
         ey, ez = self.e_w

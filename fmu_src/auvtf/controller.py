@@ -15,16 +15,32 @@ Integration across a sample (a documented choice, see model-and-control.md secti
 - d/dt(omega_c), the feedforward's derivative, is the backward difference over the previous
   interval, optionally low-passed (``rate_filter_time``; 0 = no filter).
 - Subclasses integrate their dynamic-loop states in ``_advance_inner`` (exactly where linear).
+
+The sign of eps (eq. 19, docs/controller.md): ``eps_sign = "rule"`` re-chooses it at every
+setpoint change as ``eps = -abs(eps) sgn(theta_d - theta)``, theta the measured pitch: the sign
+picks which alpha branch attracts, and the rule picks the one the manoeuvre's pitch rate favours.
+alpha keeps its value across a change of sign. Where alpha = alpha_d, G = f(a_d)^T f(a) = I for
+either sign, so z is continuous in the sign; elsewhere z jumps by at most 2 abs(eps), less than
+the setpoint change that triggers it, and E stays invertible (det E = -(1 - cos eps) for either
+sign). Changing the sign is the same as shifting alpha and alpha_d by pi: f_(-eps)(a) = f_eps(a + pi).
+A tie (theta_d = theta exactly) keeps the current sign. ``"positive"`` and ``"negative"`` fix it.
+
+The coupling delay (``delay_steps``, ``auvtf.predictor``): with d > 0 the law is evaluated at the
+state predicted for the moment its command will act, and the saturation auxiliary systems compare
+the applied torque they receive with the command that produced it, d steps earlier, not with the
+latest command (otherwise a delayed loop looks saturated at every step).
 """
 
 from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from dataclasses import dataclass
 from typing import Any, Dict, Mapping, Optional, Tuple
 
 from . import so3
-from .signals import Signal, Vec2, check_finite, check_range
+from .predictor import DelayPredictor
+from .signals import Signal, Vec2, check_finite, check_range, param
 from .so3 import Mat3, Vec3
 from .transverse import ErrorSignal, TransverseKinematics, validate_eps
 
@@ -57,9 +73,37 @@ INPUTS: Tuple[Signal, ...] = tuple(
 
 #: Upper bound of ``substeps``: each sub-step costs a kinematic evaluation per sample.
 MAX_SUBSTEPS = 1000
+#: Upper bound of ``delay_steps``: each step of delay costs a nominal-model step per sample.
+MAX_DELAY_STEPS = 100
+#: How the sign of eps is chosen (eq. 19): by the rule at every setpoint change, or fixed.
+EPS_SIGN_MODES = ("rule", "positive", "negative")
 
 
-def validate_kinematic(eps: float, substeps: int, rate_filter_time: float) -> None:
+@dataclass(frozen=True)
+class SharedControllerParams:
+    """The parameters every controller has (each controller's dataclass extends this one)."""
+
+    eps: float = param(0.1, "rad", "abs(eps): magnitude of the transverse parameter, the angle of f(alpha), "
+                       "in (0, 2 pi); its sign is chosen by eps_sign")
+    eps_sign: str = param("rule", "", "sign of eps: 'rule' (eq. 19: -sgn(theta_d - theta) at every setpoint "
+                          "change), 'positive' or 'negative' (fixed)")
+    alpha_d: float = param(math.pi / 2.0, "rad", "reference of the virtual state alpha")
+    alpha0: float = param(0.15, "rad", "initial virtual state alpha(0)")
+    J0_y: float = param(3.45 + 4.88, "kg.m2", "nominal pitch inertia used by the feedforward")
+    J0_z: float = param(3.45 + 4.88, "kg.m2", "nominal yaw inertia used by the feedforward")
+    substeps: int = param(1, "", "forward-Euler sub-steps of alpha (and of the auxiliary system while "
+                          "saturated) per sample")
+    rate_filter_time: float = param(0.0, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
+    delay_steps: int = param(0, "", "communication steps by which the command reaches the plant: 0 "
+                             "Gauss-Seidel, 1 Jacobi, 2 Jacobi with a saturation FMU between; > 0 "
+                             "turns the delay predictor on")
+    predictor_torque_limit: float = param(15.0, "N.m", "actuator limit the delay predictor applies to "
+                                          "the commands still in flight")
+    predictor_filter_time: float = param(0.5, "s", "low-pass time constant of the delay predictor's "
+                                         "unmodelled-moment estimate; 0 = unfiltered")
+
+
+def validate_kinematic(substeps: int, rate_filter_time: float) -> None:
     """Checks shared by every controller's parameter set (eps is checked by the kinematics)."""
     if not (isinstance(substeps, int) and 1 <= substeps <= MAX_SUBSTEPS):
         raise ValueError(f"invalid parameter substeps = {substeps!r}: must be an integer in [1, {MAX_SUBSTEPS}]")
@@ -68,15 +112,28 @@ def validate_kinematic(eps: float, substeps: int, rate_filter_time: float) -> No
 
 def validate_controller_params(params: Any, positive: Tuple[str, ...],
                                nonnegative: Tuple[str, ...] = ()) -> None:
-    """The checks every controller's parameter set starts with: all floats finite, eps in
-    (0, 2 pi), substeps and rate filter admissible, then the named gains > 0 and >= 0."""
+    """The checks every controller's parameter set starts with: all floats finite, abs(eps) in
+    (0, 2 pi), the sign mode, substeps, rate filter and delay admissible, then the named gains
+    > 0 and >= 0."""
     check_finite(params)
     validate_eps(params.eps)
-    validate_kinematic(params.eps, params.substeps, params.rate_filter_time)
+    if params.eps_sign not in EPS_SIGN_MODES:
+        raise ValueError(f"invalid parameter eps_sign = {params.eps_sign!r}: must be one of {EPS_SIGN_MODES}")
+    validate_kinematic(params.substeps, params.rate_filter_time)
+    d = params.delay_steps
+    if not (type(d) is int and 0 <= d <= MAX_DELAY_STEPS):
+        raise ValueError(f"invalid parameter delay_steps = {d!r}: must be an integer in [0, {MAX_DELAY_STEPS}]")
+    check_range("predictor_torque_limit", params.predictor_torque_limit, 0.0)
+    check_range("predictor_filter_time", params.predictor_filter_time, 0.0, low_open=False)
     for name in positive:
         check_range(name, getattr(params, name), 0.0)
     for name in nonnegative:
         check_range(name, getattr(params, name), 0.0, low_open=False)
+
+
+def initial_eps_sign(mode: str) -> int:
+    """The sign of eps before the first setpoint: the fixed one, or eq. (19)'s for a climb."""
+    return 1 if mode == "positive" else -1
 
 
 class SampledAttitudeController(ABC):
@@ -86,17 +143,26 @@ class SampledAttitudeController(ABC):
     #: Attributes that, with the parameters, determine the future (for snapshot/restore).
     state_fields: Tuple[str, ...] = (
         "alpha", "alpha_dot", "rho", "jac", "err", "omega_c", "omega_c_dot", "tau_cmd", "e_w",
-        "t_prev", "_r_e_prev", "_roll_rate_prev", "_setpoint", "_r_d")
+        "t_prev", "_r_e_prev", "_roll_rate_prev", "_setpoint", "_r_d", "eps_sign",
+        "_commands_before", "_moment", "_measured_prev")
 
-    def __init__(self, *, eps: float, alpha_d: float, alpha0: float, kinematic_gain: Vec3,
-                 error_of: ErrorSignal, substeps: int, rate_filter_time: float) -> None:
-        validate_kinematic(eps, substeps, rate_filter_time)
-        self.kinematics = TransverseKinematics(eps, alpha_d)
+    def __init__(self, shared: SharedControllerParams, *, kinematic_gain: Vec3,
+                 error_of: ErrorSignal) -> None:
+        validate_controller_params(shared, ())
+        eps = shared.eps
+        self._kinematics_of = {1: TransverseKinematics(eps, shared.alpha_d),
+                               -1: TransverseKinematics(-eps, shared.alpha_d)}
+        self._sign_rule = shared.eps_sign == "rule"
+        self.eps_sign = initial_eps_sign(shared.eps_sign)
+        self.kinematics = self._kinematics_of[self.eps_sign]
         self._gain = kinematic_gain
         self._error_of = error_of
-        self._substeps = substeps
-        self._rate_filter_time = rate_filter_time
-        self.alpha = alpha0
+        self._substeps = shared.substeps
+        self._rate_filter_time = shared.rate_filter_time
+        d = shared.delay_steps
+        self.predictor = (DelayPredictor(d, shared.predictor_torque_limit, shared.predictor_filter_time)
+                          if d > 0 else None)
+        self.alpha = shared.alpha0
         self.alpha_dot = 0.0
         self.rho: Vec3 = (0.0, 0.0, 0.0)
         self.jac: Mat3 = so3.IDENTITY          # E of the current sample
@@ -110,17 +176,33 @@ class SampledAttitudeController(ABC):
         self._roll_rate_prev = 0.0
         self._setpoint: Tuple[float, float] = (math.nan, math.nan)
         self._r_d: Mat3 = so3.IDENTITY
+        # Delay compensation: the d commands issued before tau_cmd, oldest first (the first one
+        # produced the applied torque the next step reports), the unmodelled-moment estimate and
+        # the previous measured state (the predictor's nominal-model state).
+        self._commands_before: Tuple[Vec2, ...] = (self.tau_cmd,) * d
+        self._moment: Vec2 = (0.0, 0.0)
+        self._measured_prev: Optional[Tuple[float, ...]] = None
+        self.measured_omega: Vec3 = (0.0, 0.0, 0.0)
+        #: (R, omega) the law acted on at the last step: the measurement, or its prediction.
+        self.law_state: Tuple[Mat3, Vec3] = (so3.IDENTITY, (0.0, 0.0, 0.0))
 
     # -- the contract's step ---------------------------------------------------------------
 
     def step(self, t: float, rotation: Mat3, omega: Vec3, theta_d: float, psi_d: float,
-             tau_applied: Vec2) -> Vec2:
-        """Advance over [t_prev, t], then return the torque command for [t, t + h]."""
+             tau_applied: Vec2, h_next: Optional[float] = None) -> Vec2:
+        """Advance over [t_prev, t], then return the torque command for [t, t + h].
+
+        ``h_next``, the length of the coming interval, is what the delay predictor assumes for
+        every interval ahead; without it the predictor uses the interval just past (and does not
+        predict at the first step).
+        """
+        before = self._commands_before
         if self.t_prev is not None:
             h = t - self.t_prev
             if not h > 0.0:
                 raise ValueError(f"time must increase: t = {t!r} after t = {self.t_prev!r}")
-            dtau = (tau_applied[0] - self.tau_cmd[0], tau_applied[1] - self.tau_cmd[1])
+            produced = before[0] if before else self.tau_cmd
+            dtau = (tau_applied[0] - produced[0], tau_applied[1] - produced[1])
             self._advance_alpha(h)
             self._advance_inner(h, dtau, tau_applied)
         else:
@@ -128,6 +210,14 @@ class SampledAttitudeController(ABC):
         if (theta_d, psi_d) != self._setpoint:
             self._setpoint = (theta_d, psi_d)
             self._r_d = so3.desired_attitude(theta_d, psi_d)
+            if self._sign_rule:
+                self._choose_eps_sign(theta_d, rotation)
+        self.measured_omega = omega
+        predictor = self.predictor
+        if predictor is not None:
+            rotation, omega = self._predict(predictor, rotation, omega, tau_applied, h,
+                                            h if h_next is None else h_next)
+        self.law_state = (rotation, omega)
         r_e = so3.matmul_tn(self._r_d, rotation)
         p, q, r = omega
         u, self.rho, self.jac = self.kinematics.control(r_e, self.alpha, p, self._gain, self._error_of, self.rho)
@@ -144,11 +234,33 @@ class SampledAttitudeController(ABC):
         self.omega_c = omega_c
         self.e_w = (q - omega_c[0], r - omega_c[1])
         self.err = so3.log(r_e, self.err)
+        if before:
+            self._commands_before = before[1:] + (self.tau_cmd,)
         self.tau_cmd = self._inner_command(rotation, omega)
         self._r_e_prev = r_e
         self._roll_rate_prev = p
         self.t_prev = t
         return self.tau_cmd
+
+    def _choose_eps_sign(self, theta_d: float, rotation: Mat3) -> None:
+        """Eq. (19) at a setpoint change: eps = -abs(eps) sgn(theta_d - theta); a tie keeps the sign."""
+        theta = math.asin(max(-1.0, min(1.0, -rotation[2][0])))
+        if theta_d != theta:
+            self.eps_sign = -1 if theta_d > theta else 1
+            self.kinematics = self._kinematics_of[self.eps_sign]
+
+    def _predict(self, predictor: DelayPredictor, rotation: Mat3, omega: Vec3, tau_applied: Vec2,
+                 h: float, h_ahead: float) -> Tuple[Mat3, Vec3]:
+        """Update the moment estimate from the interval just past, then predict the state at which
+        the coming command acts (the measurement itself at the first step without h_next)."""
+        state = predictor.state_of(rotation, omega)
+        if self._measured_prev is not None:
+            self._moment = predictor.moment_estimate(self._moment, self._measured_prev, state, tau_applied, h)
+        self._measured_prev = state
+        if not h_ahead > 0.0:
+            return rotation, omega
+        in_flight = self._commands_before[1:] + (self.tau_cmd,)
+        return predictor.predict(state, in_flight, self._moment, h_ahead)
 
     def snapshot(self) -> Dict[str, Any]:
         """Everything that determines the future besides the parameters (plain data)."""
@@ -159,8 +271,12 @@ class SampledAttitudeController(ABC):
         missing = set(self.state_fields) - set(state)
         if missing:
             raise ValueError(f"controller state lacks {', '.join(sorted(missing))}")
+        sign = state["eps_sign"]
+        if sign not in self._kinematics_of or type(sign) is not int:
+            raise ValueError(f"controller state has eps_sign = {sign!r}: must be 1 or -1")
         for name in self.state_fields:
             setattr(self, name, _as_tuples(state[name]))
+        self.kinematics = self._kinematics_of[sign]
 
     def checkpoint(self) -> Dict[str, Any]:
         """A cheap undo point for one ``step`` (``rollback`` returns to it).

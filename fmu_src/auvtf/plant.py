@@ -259,6 +259,37 @@ def locked_roll_rk4(params: PlantParams) -> Callable[[Sequence[float], Vec3, flo
     return steps
 
 
+def internal_steps(h: float, max_internal_step: float) -> int:
+    """Number of equal RK4 sub-steps for a communication step h (none longer than the maximum)."""
+    return max(1, math.ceil(h / max_internal_step - 1e-9))
+
+
+Stepper = Callable[[Sequence[float], float, Tuple[float, float], Vec3], Tuple[float, ...]]
+
+
+def stepper(params: PlantParams) -> Stepper:
+    """The plant's communication step as a pure function ``step(y, h, tau_control, tau_disturbance)``.
+
+    It returns the 10-vector after h with the control (pitch, yaw) and disturbance (roll, pitch,
+    yaw) torques held: what ``Remus100Attitude.step`` does, without the object, so that a model of
+    the plant (the controllers' delay predictor) can integrate states of its own.
+    """
+    if params.roll_mode == "locked":
+        rk4 = locked_roll_rk4(params)
+    else:
+        rates = rate_function(params)
+        rk4 = lambda y, tau, h, n: rk4_steps(rates, y, tau, h, n)  # noqa: E731
+    max_step = params.max_internal_step
+
+    def step(y: Sequence[float], h: float, tau_control: Tuple[float, float],
+             tau_disturbance: Vec3) -> Tuple[float, ...]:
+        tau = (tau_disturbance[0], tau_control[0] + tau_disturbance[1], tau_control[1] + tau_disturbance[2])
+        n = internal_steps(h, max_step)
+        return rk4(y, tau, h / n, n)
+
+    return step
+
+
 class Remus100Attitude:
     """The plant as a stepping model: hold the torques over [t, t + h] and integrate.
 
@@ -269,11 +300,7 @@ class Remus100Attitude:
     def __init__(self, params: PlantParams, state: PlantState) -> None:
         params.validate()
         self.params = params
-        if params.roll_mode == "locked":
-            self._rk4 = locked_roll_rk4(params)
-        else:
-            rates = rate_function(params)
-            self._rk4 = lambda y, tau, h, n: rk4_steps(rates, y, tau, h, n)
+        self._advance = stepper(params)
         self.state = state
 
     @property
@@ -291,13 +318,11 @@ class Remus100Attitude:
 
     def internal_steps(self, h: float) -> int:
         """Number of equal RK4 sub-steps used for a communication step h."""
-        return max(1, math.ceil(h / self.params.max_internal_step - 1e-9))
+        return internal_steps(h, self.params.max_internal_step)
 
     def step(self, h: float, tau_control: Tuple[float, float], tau_disturbance: Vec3) -> None:
         """Advance by h with control (pitch, yaw) and disturbance (roll, pitch, yaw) torques held."""
-        tau = (tau_disturbance[0], tau_control[0] + tau_disturbance[1], tau_control[1] + tau_disturbance[2])
-        n = self.internal_steps(h)
-        self._y = self._rk4(self._y, tau, h / n, n)
+        self._y = self._advance(self._y, h, tau_control, tau_disturbance)
 
     def output_values(self) -> Tuple[float, ...]:
         """The values of ``OUTPUTS``, in order: rotation, quaternion with q0 >= 0, rates, ...

@@ -31,7 +31,7 @@ import random
 from dataclasses import dataclass
 from typing import Tuple
 
-from .controller import SampledAttitudeController, validate_controller_params
+from .controller import SampledAttitudeController, SharedControllerParams, validate_controller_params
 from .it2fls import EULER_PARTITION, GRAVITY_PARTITION, INPUT_SETS, IntervalType2Fls
 from .signals import Signal, Vec2, check_range, param
 from .so3 import Mat3, Vec3, euler_zyx
@@ -41,17 +41,14 @@ FLS_RULES = 5
 
 
 @dataclass(frozen=True)
-class ProposedParams:
+class ProposedParams(SharedControllerParams):
     """Gains of the proposed controller (defaults: the project's final gain table).
 
-    Chosen by ``studies/gain_sweep.py`` (see studies/README.md): from the specification's
-    starting set, k1 0.05 -> 0.14, k3 30 -> 60 and rate_filter_time 0 -> 0.5 s; the rest kept.
+    Chosen by ``studies/gain_sweep.py`` (see studies/README.md); the shared parameters (eps and
+    its sign rule, alpha, J0, the delay predictor) are ``SharedControllerParams``'.
     """
 
-    eps: float = param(0.1, "rad", "transverse parameter: angle of the virtual rotation f(alpha), in (0, 2 pi)")
-    k1: float = param(0.14, "1/s", "kinematic gain: rho decays as exp(-k1 t)")
-    alpha_d: float = param(math.pi / 2.0, "rad", "reference of the virtual state alpha")
-    alpha0: float = param(0.15, "rad", "initial virtual state alpha(0)")
+    k1: float = param(0.5, "1/s", "kinematic gain: rho decays as exp(-k1 t)")
     k3: float = param(60.0, "N.m.s", "rate-error feedback gain k3 (times I)")
     A1: float = param(2.0, "1/s", "robust-term filter pole A1 (times I)")
     B: float = param(1.0, "1", "robust-term input and output gain B (times I)")
@@ -62,11 +59,8 @@ class ProposedParams:
     lambda0_y: float = param(1.0, "1", "initial auxiliary state lambda_y(0)")
     lambda0_z: float = param(1.0, "1", "initial auxiliary state lambda_z(0)")
     width_ratio: float = param(0.6, "1", "IT2-FLS lower/upper membership width ratio kappa")
-    J0_y: float = param(3.45 + 4.88, "kg.m2", "nominal pitch inertia used by the feedforward")
-    J0_z: float = param(3.45 + 4.88, "kg.m2", "nominal yaw inertia used by the feedforward")
     fls_seed: int = param(1, "", "seed of the uniform random Theta(0)")
     fls_inputs: str = param("gravity", "", "IT2-FLS inputs: 'gravity' [p,q,r,g_x,g_y] or 'euler' [p,q,r,phi,theta]")
-    substeps: int = param(1, "", "forward-Euler sub-steps of alpha (and saturated lambda) per sample")
     rate_filter_time: float = param(0.5, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
     dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated")
 
@@ -108,9 +102,7 @@ class TransverseFuzzyController(SampledAttitudeController):
 
     def __init__(self, params: ProposedParams = ProposedParams()) -> None:
         params.validate()
-        super().__init__(eps=params.eps, alpha_d=params.alpha_d, alpha0=params.alpha0,
-                         kinematic_gain=(params.k1, params.k1, params.k1), error_of=rho_signal,
-                         substeps=params.substeps, rate_filter_time=params.rate_filter_time)
+        super().__init__(params, kinematic_gain=(params.k1, params.k1, params.k1), error_of=rho_signal)
         self.params = params
         partition = GRAVITY_PARTITION if params.fls_inputs == "gravity" else EULER_PARTITION
         self.fls = IntervalType2Fls(partition, FLS_RULES, params.width_ratio)

@@ -59,7 +59,8 @@ class TransverseKinematics:
     """Evaluates rho, E and mu for a fixed (eps, alpha_d); f(alpha_d) is computed once."""
 
     def __init__(self, eps: float, alpha_d: float) -> None:
-        validate_eps(eps)
+        """``eps`` is signed here (0 < abs(eps) < 2 pi): the sign picks the alpha branch (eq. 19)."""
+        validate_eps(abs(eps))
         self.eps = eps
         self.alpha_d = alpha_d
         self._f_d = transverse_rotation(alpha_d, eps)

@@ -141,7 +141,7 @@ class ControllerFmu(FmuBase):
         model = self.model
         saved = model.checkpoint()
         try:
-            model.step(t, rotation, (p, q, r), theta_d, psi_d, (ty, tz))
+            model.step(t, rotation, (p, q, r), theta_d, psi_d, (ty, tz), h)
             outs = list(model.output_values())
         except BaseException:
             model.rollback(saved)           # all or nothing: the glue rejects the step
