@@ -2,7 +2,7 @@
 
     build [--force] [--fmu-dir DIR]
     run SCENARIO [--controller NAME] [--out DIR] [--set NAME=VALUE ...]
-                 [--algorithm gauss-seidel|jacobi] [--progress|--no-progress]
+                 [--algorithm gauss-seidel|jacobi|jacobi-direct] [--progress|--no-progress]
                  [--fmu-dir DIR] [--no-build]
     info [--fmu-dir DIR]
     validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
@@ -109,7 +109,10 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
                    help="parameter override: controller.NAME=V, plant.NAME=V or a bare NAME "
                         "(repeatable; wins over the scenario file)")
     p.add_argument("--algorithm", default=None, choices=list(ALGORITHMS),
-                   help="master algorithm (default: gauss-seidel; libcosim runs jacobi only)")
+                   help="master algorithm: gauss-seidel (default), jacobi (the exported system: "
+                        "saturation FMU between, command 2 steps late; libcosim runs this one) or "
+                        "jacobi-direct (saturation on the connection, 1 step late); sets the "
+                        "controller's delay_steps unless --set gives it")
     p.add_argument("--engine", default="fmpy", choices=["fmpy", "libcosim"],
                    help="fmpy: the runner's master; libcosim: export the system (export-osp) and "
                         "run it in libcosim through libcosimpy (default: fmpy)")
@@ -173,9 +176,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
             raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
                              "--engine libcosim cannot run them")
         libcosim_engine.require_libcosimpy()
-        if args.algorithm == "gauss-seidel":
-            raise UsageError("--engine libcosim runs libcosim's fixed-step (Jacobi) algorithm: "
-                             "use --algorithm jacobi or leave it out")
+        if args.algorithm not in (None, "jacobi"):
+            raise UsageError("--engine libcosim runs libcosim's fixed-step (Jacobi) algorithm on the "
+                             "exported system: use --algorithm jacobi or leave it out")
         algorithm = "jacobi"
     else:
         if args.export_dir is not None:

@@ -42,7 +42,7 @@ the torque applied over the previous interval, 0 before the first); disturbance 
 Recovery (``recovery``): the attitude error is the true one, ``|log(R_d^T R)|`` from the plant's R
 and the setpoint (a sensor fault can hide it from the controller). The loop has recovered from a
 fault at the first t >= the end of the fault (its start, for a fault that lasts to the end) from
-which the error stays within the normal bound ``2 eps + 0.15`` rad (eps: the controller's
+which the error stays within the normal bound ``2 abs(eps) + 0.15`` rad (``metrics.acceptance_bound``) (eps: the controller's
 parameter) for RECOVERY_WINDOW = 30 s; a run that ends earlier has not recovered.
 """
 
@@ -59,6 +59,7 @@ from auvtf import so3
 from auvtf.scenario import Scenario
 
 from .errors import UsageError
+from .metrics import acceptance_bound, attitude_error
 
 KINDS = ("sensor_dropout", "sensor_noise", "sensor_bias", "sensor_nan", "actuator_stuck",
          "actuator_rate_limit", "torque_limit", "disturbance_step")
@@ -68,9 +69,6 @@ SIGNALS = ("all", "attitude", "rates")
 AXES = ("pitch", "yaw", "both")
 #: Seconds the error must stay within the bound to count as recovered.
 RECOVERY_WINDOW = 30.0
-#: The normal attitude error bound is RECOVERY_EPS_FACTOR * eps + RECOVERY_MARGIN (rad).
-RECOVERY_EPS_FACTOR = 2.0
-RECOVERY_MARGIN = 0.15
 #: ``runner.fault_active`` is a bitmask in a double: at most this many faults.
 MAX_FAULTS = 32
 FAULT_COLUMN = "runner.fault_active"
@@ -323,35 +321,13 @@ def _flat(m: so3.Mat3) -> List[float]:
 
 # ------------------------------------------------------------------------------------ recovery
 
-def attitude_error(columns: Mapping[str, np.ndarray]) -> np.ndarray:
-    """The true attitude error |log(R_d^T R)| (rad) per row, from plant.R and the setpoint."""
-    rows = len(columns["time"])
-    rs = [columns[f"plant.R{i}{j}"] for i in (1, 2, 3) for j in (1, 2, 3)]
-    th, ps = columns["runner.theta_d"], columns["runner.psi_d"]
-    out = np.empty(rows)
-    cache: Dict[Tuple[float, float], so3.Mat3] = {}
-    for k in range(rows):
-        key = (float(th[k]), float(ps[k]))
-        rd = cache.get(key)
-        if rd is None:
-            rd = cache[key] = so3.desired_attitude(*key)
-        r = _mat([float(c[k]) for c in rs])
-        out[k] = so3.angle_of(so3.matmul_tn(rd, r))
-    return out
-
-
-def error_bound(eps: float) -> float:
-    """The normal attitude error bound 2 eps + 0.15 (rad)."""
-    return RECOVERY_EPS_FACTOR * eps + RECOVERY_MARGIN
-
-
 def recovery(columns: Mapping[str, np.ndarray], scenario: Scenario, faults: Sequence[Fault], eps: float,
              window: float = RECOVERY_WINDOW) -> List[Dict[str, Any]]:
     """Per fault: whether and when the attitude error came back within the bound (module docstring)."""
     time = columns["time"]
     rows = len(time)
     err = attitude_error(columns)
-    bound = error_bound(eps)
+    bound = acceptance_bound(eps)
     ok = err <= bound
     run = np.zeros(rows + 1, dtype=np.int64)          # run[k]: consecutive in-bound rows from k on
     for k in range(rows - 1, -1, -1):
@@ -390,7 +366,7 @@ def report(result: Any) -> Optional[Dict[str, Any]]:
         "definition": (f"recovered: the true attitude error |log(R_d^T R)| stays <= 2 eps + 0.15 rad "
                        f"for {RECOVERY_WINDOW:g} s, from the fault's end on (its start if it lasts "
                        "to the end)"),
-        "bound_rad": error_bound(eps) if math.isfinite(eps) else None,
+        "bound_rad": acceptance_bound(eps) if math.isfinite(eps) else None,
         "window_s": RECOVERY_WINDOW,
         "faults": [dict(f.describe(), recovery=r) for f, r in zip(faults, rec)],
     }

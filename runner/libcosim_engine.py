@@ -52,11 +52,9 @@ from auvtf.scenario import Scenario
 from . import params as P
 from .errors import SimulationError, UsageError
 from .master import FmuInfo, LogRecord, RunResult, check_module_cache, sha256_of
-from .osp import CONTROLLER, PLANT, RUNNER_SOURCES, SATURATION, Export, export_osp
+from .osp import ALGORITHM, CONTROLLER, PLANT, RUNNER_SOURCES, SATURATION, Export, export_osp
 
 ENGINE = "libcosim"
-#: The algorithm the exported system runs (the Jacobi mode of the fmpy runner reproduces it).
-ALGORITHM = "jacobi"
 ProgressCallback = Callable[[int, int], None]
 _CHUNKS = 100
 

@@ -15,6 +15,12 @@ point k (Gauss-Seidel: t = ``Scenario.time(k)`` = k h, every step of length h):
   setpoint and disturbance are not delayed, and the controller gets the torques applied over the
   previous interval, as in Gauss-Seidel. Its time grid is libcosim's integer nanoseconds,
   t_k = ``jacobi_time(k, step_ns)``, and both FMUs step by t_(k+1) - t_k.
+- Jacobi direct (``jacobi-direct``): the same, with the saturation on the connection instead of
+  an FMU of its own, as in a plain Jacobi master: the command reaches the plant one step later.
+
+The controller's ``delay_steps`` follows the topology (0, 2, 1 steps) and its
+``predictor_torque_limit`` the scenario's limit (``auvtf.closed_loop.coupling_parameters``),
+unless the caller sets them or the controller FMU has no such parameter (one of another make).
 
 Row k of the result holds ``column_names(controller)``: t, the plant's outputs at t, the
 controller's outputs of its step at t and the runner's signals held over [t, t + h].
@@ -64,7 +70,8 @@ from fmpy.logging import addLoggerProxy
 
 from auvtf import controller as controller_model
 from auvtf import plant as plant_model
-from auvtf.closed_loop import ALGORITHMS, RUNNER_SIGNALS, column_names, jacobi_time, step_nanoseconds
+from auvtf.closed_loop import (ALGORITHMS, RUNNER_SIGNALS, column_names, coupling_parameters, jacobi_time,
+                               step_nanoseconds)
 from auvtf.plant import PlantParams
 from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
@@ -512,11 +519,11 @@ def _simulate(scenario: Scenario, controller: str, controller_params: Optional[M
     wall_start = _time.perf_counter()
     if algorithm not in ALGORITHMS:
         raise UsageError(f"unknown algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
-    if algorithm == "jacobi":
+    if algorithm != "gauss-seidel":
         try:
             step_nanoseconds(scenario.step)
         except ValueError as exc:
-            raise UsageError(f"jacobi: {exc}") from None
+            raise UsageError(f"{algorithm}: {exc}") from None
     spec = controller_spec(P.check_controller(controller))
     pover = check_overrides("plant", PlantParams, plant_params or {})
     cover = check_overrides("controller", spec.params, controller_params or {})
@@ -585,7 +592,11 @@ def _simulate(scenario: Scenario, controller: str, controller_params: Optional[M
         wx, wy, wz = scenario.initial_omega
         plant.set_parameters(dict(pover, phi0=phi, theta0=theta, psi0=psi,
                                   omega_x0=wx, omega_y0=wy, omega_z0=wz))
-        ctrl.set_parameters(cover)
+        # The topology's delay and the scenario's limit, where the controller FMU has them (a
+        # controller of another make may not) and the caller did not set them.
+        declared = set(ctrl.names_of("parameter"))
+        ctrl.set_parameters(dict({k: v for k, v in coupling_parameters(algorithm, scenario).items()
+                                  if k in declared}, **cover))
         for inst in instances:
             inst.call("fmi2SetupExperiment", 0, 0.0, scenario.time(0), 0, 0.0)
             inst.call("fmi2EnterInitializationMode")
@@ -642,7 +653,8 @@ def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str,
     h = scenario.step
     time_of, setpoint, saturate, disturbance = (scenario.time, scenario.setpoint, scenario.saturate,
                                                 scenario.disturbance)
-    jacobi = algorithm == "jacobi"
+    jacobi = algorithm != "gauss-seidel"
+    direct = algorithm == "jacobi-direct"    # saturation on the connection: one step of delay
     if jacobi:
         step_ns = step_nanoseconds(h)
         time_of = lambda k: jacobi_time(k, step_ns)  # noqa: E731
@@ -680,7 +692,7 @@ def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str,
         if st:
             raise ctrl.fail("fmi2GetReal", time_of(0), st)
         cmd_y, cmd_z = init[0], init[1]
-        old_y, old_z = cmd_y, cmd_z  # the command of two steps back
+        old_y, old_z = cmd_y, cmd_z  # the command that reaches the plant (two or one steps back)
 
     stride = max(1, (n + 1) // 100)
     next_report = stride - 1
@@ -752,8 +764,11 @@ def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str,
                 st = c_get(cc, c_out_a, n_cout, row + c_off)
                 if st:
                     raise ctrl.fail("fmi2GetReal", t, st)
-                old_y, old_z = cmd_y, cmd_z
-                cmd_y, cmd_z = flat[i + cy], flat[i + cz]
+                if direct:
+                    old_y, old_z = flat[i + cy], flat[i + cz]
+                else:
+                    old_y, old_z = cmd_y, cmd_z
+                    cmd_y, cmd_z = flat[i + cy], flat[i + cz]
             ay_prev, az_prev = ay, az
             if progress is not None and k >= next_report:
                 progress(k + 1, n + 1)

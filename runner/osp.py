@@ -38,18 +38,11 @@ written so that libcosim's truncation gives exactly step_ns (``base_step_text``)
 this scheme on this time grid, so the libcosim run of an export agrees with them bit for bit
 (tests/test_osp_libcosim.py: Scenario 1, all controllers, every column of every row).
 
-Gauss-Seidel versus this Jacobi scheme, Scenario 1 (``pytest tests/test_osp_libcosim.py -s -k
-measure``; e = |vee(log(R_d^T R))| in rad, steady state = last 20 %, saturation in s):
-
-    controller   max|e_J - e_GS|  max attitude angle  ss mean GS / J   ss max GS / J   saturated GS / J
-    proposed          0.718            0.736           0.107 / 0.744   0.235 / 0.824      0 / 0
-    comparison1       0.0550           0.0550          0.164 / 0.165   0.360 / 0.359      0 / 0
-    comparison2       2.38             2.60            0.148 / 1.50    0.171 / 2.02       0 / 734
-
-comparison1 hardly notices the two-step actuation delay (largest difference during the first
-4 s); the proposed controller settles at theta ~ 43 deg instead of oscillating within ~70-87 deg;
-comparison2 loses the attitude (bang-bang at the limit for most of the run, alpha drifting).
-Both are already that sensitive to a one-step delay (saturation inside the master).
+The two steps of actuation delay are what the controllers' delay predictor is for: the export
+writes ``delay_steps = 2`` (and ``predictor_torque_limit`` = the scenario's limit) into the
+controller's initial values, unless the caller overrides them, so the exported system runs
+compensated with no flag from the user (docs/coupling-delay.md). The measured effect is in the
+study's report (``python -m runner compare``), not here.
 """
 
 from __future__ import annotations
@@ -72,6 +65,7 @@ from fmpy import read_model_description
 
 from auvtf import controller as controller_model
 from auvtf import plant as plant_model
+from auvtf.closed_loop import coupling_parameters
 from auvtf.closed_loop import step_nanoseconds as core_step_nanoseconds
 from auvtf.plant import PlantParams
 from auvtf.registry import controller_spec
@@ -80,6 +74,9 @@ from auvtf.scenario import Scenario
 from . import params as P
 from .errors import SimulationError, UsageError
 from .master import PLANT_MODEL, check_overrides, fmu_file, sha256_of
+
+#: The master algorithm the exported system amounts to (the fmpy runner's mode that reproduces it).
+ALGORITHM = "jacobi"
 
 SYSTEM_FILE = "OspSystemStructure.xml"
 MANIFEST_FILE = "export.json"
@@ -350,7 +347,11 @@ def export_osp(scenario: Scenario, controller: str, out_dir: Path | str,
     variables = {inst: _variables(path, inst) for inst, path in sources.items()}
     links = connections()
     _check_wiring(variables, links)
-    raw = initial_values(scenario, pover, cover)
+    # The delay the exported topology implies and the scenario's limit, for the controller's
+    # predictor, where the controller FMU has them and the caller did not set them.
+    coupling = {k: v for k, v in coupling_parameters(ALGORITHM, scenario).items()
+                if getattr(variables[CONTROLLER].get(k), "causality", None) == "parameter"}
+    raw = initial_values(scenario, pover, dict(coupling, **cover))
     typed = {inst: {name: _typed_value(inst, name, variables[inst].get(name), value)
                     for name, value in vals.items()} for inst, vals in raw.items()}
 

@@ -140,9 +140,10 @@ def plot_attitude_error_components(runs: Runs, path: PathLike, scenario: str = "
     fig = _figure((10.0, 7.0))
     axes = fig.subplots(3, 1, sharex=True)
     changes = _setpoint_changes(runs)
-    for ax, comp in zip(axes, "xyz"):
+    errors = {ctrl: M.attitude_error_vector(cols) for ctrl, cols in runs.items()}
+    for i, (ax, comp) in enumerate(zip(axes, "xyz")):
         for ctrl, cols in runs.items():
-            _line(ax, cols, np.asarray(cols[f"controller.err_{comp}"]), ctrl)
+            _line(ax, cols, errors[ctrl][:, i], ctrl)
         ax.set_ylabel(f"$e_{comp}$ (rad)")
         _mark_changes(ax, changes)
         _time_axis(ax, next(iter(runs.values())))

@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
-import math
 from typing import Mapping
 
 import numpy as np
 
 from auvtf.scenario import Scenario
 
+from .metrics import attitude_error
+
 
 def final_error_norm(columns: Mapping[str, np.ndarray]) -> float:
-    """|vee(log(R_d^T R))| at the last communication point (rad), from the controller's outputs."""
-    return math.sqrt(sum(float(columns[f"controller.err_{a}"][-1]) ** 2 for a in "xyz"))
+    """|vee(log(R_d^T R))| at the last communication point (rad), from the plant's attitude."""
+    return float(attitude_error({name: np.asarray(values)[-1:] for name, values in columns.items()})[0])
 
 
 def time_in_saturation(columns: Mapping[str, np.ndarray], scenario: Scenario) -> float:

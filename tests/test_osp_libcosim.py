@@ -185,7 +185,11 @@ def test_export_writes_a_self_contained_system(tmp_path, fmu_dir):
 
     assert initial("plant")["theta0"] == ("Real", repr(math.radians(5.0)))
     assert initial("plant")["u0"] == ("Real", "1.4")
-    assert initial("controller") == {"K2_y": ("Real", "10.0"), "substeps": ("Integer", "2")}
+    # The user's overrides, and the delay the topology implies with the scenario's torque limit
+    # for the controller's predictor.
+    assert initial("controller") == {"K2_y": ("Real", "10.0"), "substeps": ("Integer", "2"),
+                                     "delay_steps": ("Integer", "2"),
+                                     "predictor_torque_limit": ("Real", repr(sc.torque_limit))}
     assert initial("saturation") == {"torque_limit": ("Real", "4.0")}
     assert initial("signals")["setpoints"] == ("String", osp.setpoints_text(sc))
     conns = [tuple((v.get("simulator"), v.get("name")) for v in c) for c in root.iter(f"{NS}VariableConnection")]

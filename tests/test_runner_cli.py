@@ -108,7 +108,7 @@ class TransverseFuzzyController(FmuBase):
             raise RuntimeError("injected failure")
         u = self.inputs()
         R = ((u[0], u[1], u[2]), (u[3], u[4], u[5]), (u[6], u[7], u[8]))
-        self.core.step(t, R, (u[9], u[10], u[11]), u[12], u[13], (u[14], u[15]))
+        self.core.step(t, R, (u[9], u[10], u[11]), u[12], u[13], (u[14], u[15]), h)
         return list(self.core.output_values())
 '''
 
@@ -194,7 +194,7 @@ def assert_usage_error(proc: subprocess.CompletedProcess, *parts: str) -> None:
 
 def test_unknown_scenario(tmp_path):
     assert_usage_error(runner("run", "scenario7", cwd=tmp_path), "unknown scenario 'scenario7'",
-                       "scenario1, scenario2")
+                       "scenario1, scenario1_fine, scenario2, scenario2_fine")
 
 
 def test_scenario_file_not_found(tmp_path):

@@ -20,6 +20,7 @@ from typing import Dict
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from auvtf.closed_loop import simulate
 from auvtf.scenario import paper_scenario
@@ -28,24 +29,34 @@ from runner import metrics as M
 
 def columns(t: np.ndarray, ex=None, ey=None, ez=None, tau_y=None, tau_z=None, cmd_y=None, cmd_z=None,
             theta=None, psi=None, theta_d=None, psi_d=None) -> Dict[str, np.ndarray]:
-    """Synthetic result columns; R = Rz(psi) Ry(theta), zero where not given."""
+    """Synthetic result columns, zero where not given. The plant's attitude is R = R_d exp(err)
+    when an error (ex, ey, ez) is given, else R = Rz(psi) Ry(theta); built with scipy's Rotation
+    (an independent formulation of the metrics' quaternion algebra)."""
     z = np.zeros_like(t)
-    ex, ey, ez = (z if v is None else np.asarray(v, dtype=float) for v in (ex, ey, ez))
     tau_y = z if tau_y is None else np.asarray(tau_y, dtype=float)
     tau_z = z if tau_z is None else np.asarray(tau_z, dtype=float)
     cmd_y = tau_y if cmd_y is None else np.asarray(cmd_y, dtype=float)
     cmd_z = tau_z if cmd_z is None else np.asarray(cmd_z, dtype=float)
-    th = z if theta is None else np.asarray(theta, dtype=float)
-    ps = z if psi is None else np.asarray(psi, dtype=float)
-    cols = {"time": t, "controller.err_x": ex, "controller.err_y": ey, "controller.err_z": ez,
-            "runner.tau_y_applied": tau_y, "runner.tau_z_applied": tau_z,
+    th_d = z if theta_d is None else np.asarray(theta_d, dtype=float)
+    ps_d = z if psi_d is None else np.asarray(psi_d, dtype=float)
+    desired = Rotation.from_euler("ZY", np.stack([ps_d, th_d], axis=-1))
+    if any(v is not None for v in (ex, ey, ez)):
+        err = np.stack([z if v is None else np.asarray(v, dtype=float) for v in (ex, ey, ez)], axis=-1)
+        plant = desired * Rotation.from_rotvec(err)
+    else:
+        th = z if theta is None else np.asarray(theta, dtype=float)
+        ps = z if psi is None else np.asarray(psi, dtype=float)
+        plant = Rotation.from_euler("ZY", np.stack([ps, th], axis=-1))
+    cols = {"time": t, "runner.tau_y_applied": tau_y, "runner.tau_z_applied": tau_z,
             "controller.tau_y_cmd": cmd_y, "controller.tau_z_cmd": cmd_z,
-            "runner.theta_d": z if theta_d is None else np.asarray(theta_d, dtype=float),
-            "runner.psi_d": z if psi_d is None else np.asarray(psi_d, dtype=float)}
-    # R = Rz(psi) Ry(theta): first column (cos th cos ps, cos th sin ps, -sin th).
-    cols["plant.R11"] = np.cos(th) * np.cos(ps)
-    cols["plant.R21"] = np.cos(th) * np.sin(ps)
-    cols["plant.R31"] = -np.sin(th)
+            "runner.theta_d": th_d, "runner.psi_d": ps_d}
+    r = plant.as_matrix()
+    for i in range(3):
+        for j in range(3):
+            cols[f"plant.R{i + 1}{j + 1}"] = r[:, i, j]
+    x, y, zq, w = plant.as_quat().T                 # scipy: scalar last
+    for i, v in enumerate((w, x, y, zq)):
+        cols[f"plant.q{i}"] = v
     return cols
 
 
@@ -313,3 +324,14 @@ def test_torque_limit_sources() -> None:
     assert M.torque_limit_from({"torque_limit": 9.0}) == 9.0
     with pytest.raises(ValueError):
         M.torque_limit_from({})
+
+
+@pytest.mark.parametrize("number", [1, 2])
+def test_plant_attitude_error_is_the_controllers_log_map_under_gauss_seidel(number: int) -> None:
+    """Without a predictor the controller acts on the measurement, so its err = vee(log(R_d^T R))
+    (so3.log of rotation matrices) and the metrics' error (quaternion algebra on the plant's
+    outputs) are two formulations of the same quantity."""
+    cols = {k: np.asarray(v) for k, v in simulate(paper_scenario(number), "proposed").items()}
+    err = np.stack([cols[f"controller.err_{a}"] for a in "xyz"], axis=-1)
+    np.testing.assert_allclose(M.attitude_error_vector(cols), err, atol=1e-12)
+    np.testing.assert_allclose(M.attitude_error(cols), np.linalg.norm(err, axis=-1), atol=1e-12)

@@ -29,8 +29,9 @@ cos_amp = [0, 0, 0]
 
 
 def test_bundled_names():
-    # The paper's two scenarios, and the fault-injection example (issue: reliability).
-    assert S.bundled_names() == ["faults_example", "scenario1", "scenario2"]
+    # The paper's two scenarios, each also at the paper's eps = 0.01 with a 0.01 s step, and the
+    # fault-injection example (issue: reliability).
+    assert S.bundled_names() == ["faults_example", "scenario1", "scenario1_fine", "scenario2", "scenario2_fine"]
 
 
 @pytest.mark.parametrize("number", [1, 2])
@@ -39,6 +40,16 @@ def test_bundled_equals_paper_scenario(number):
     assert spec.scenario == paper_scenario(number)
     assert spec.plant_overrides() == {}
     assert spec.controller_overrides("proposed") == {}
+
+
+@pytest.mark.parametrize("number", [1, 2])
+def test_fine_scenario_is_the_paper_scenario_at_a_tenth_of_the_step_and_the_papers_eps(number):
+    from dataclasses import replace
+    spec = S.load(f"scenario{number}_fine")
+    assert spec.scenario == replace(paper_scenario(number), name=f"scenario{number}_fine", step=0.01,
+                                    description=spec.scenario.description)
+    assert spec.controller_overrides("comparison1") == {"eps": 0.01}
+    assert spec.controller_overrides("proposed")["eps"] == 0.01
 
 
 def test_load_by_path(tmp_path):
@@ -134,7 +145,7 @@ def test_unknown_scenario_lists_bundled():
     with pytest.raises(UsageError) as info:
         S.load("scenario9")
     assert "unknown scenario 'scenario9'" in str(info.value)
-    assert "scenario1, scenario2" in str(info.value)
+    assert "scenario1, scenario1_fine, scenario2, scenario2_fine" in str(info.value)
 
 
 def test_missing_file(tmp_path):

@@ -13,6 +13,12 @@ The Jacobi mode is libcosim's fixed-step algorithm on the exported system (runne
 that it can be matched bit for bit: its time grid is libcosim's, integer nanoseconds, t_k =
 (k * step_ns) / 1e9 (``jacobi_time``; it may differ from k * h by an ulp), the models step by
 t_(k+1) - t_k, and a command reaches the plant two steps later (the saturation is an FMU there).
+``jacobi-direct`` is a plain Jacobi master with the saturation on the connection (no FMU of its
+own) on the same time grid: the command reaches the plant one step later.
+
+The controller's ``delay_steps`` is set from the topology (``COUPLING_DELAY``) unless the caller
+sets it; ``predictor_torque_limit`` follows the scenario's torque limit the same way
+(``coupled_controller_params``).
 """
 
 from __future__ import annotations
@@ -25,7 +31,10 @@ from .plant import PlantParams, Remus100Attitude, initial_state
 from .registry import controller_spec
 from .scenario import Scenario
 
-ALGORITHMS = ("gauss-seidel", "jacobi")
+ALGORITHMS = ("gauss-seidel", "jacobi", "jacobi-direct")
+
+#: Communication steps by which each master topology delivers a command to the plant.
+COUPLING_DELAY = {"gauss-seidel": 0, "jacobi": 2, "jacobi-direct": 1}
 
 RUNNER_SIGNALS = ("theta_d", "psi_d", "tau_y_applied", "tau_z_applied", "tau_d_x", "tau_d_y", "tau_d_z")
 
@@ -55,6 +64,22 @@ def make_params(params_type: type, overrides: Optional[Mapping[str, Any]] = None
     return params
 
 
+def coupling_parameters(algorithm: str, scenario: Scenario) -> Dict[str, Any]:
+    """The controller parameters a master's topology implies: ``delay_steps`` (the topology's
+    delay) and ``predictor_torque_limit`` (the scenario's actuator limit)."""
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    return {"delay_steps": COUPLING_DELAY[algorithm], "predictor_torque_limit": scenario.torque_limit}
+
+
+def coupled_controller_params(controller_params: Optional[Mapping[str, Any]], algorithm: str,
+                              scenario: Scenario) -> Dict[str, Any]:
+    """The controller overrides with the ``coupling_parameters`` the caller did not set."""
+    out = coupling_parameters(algorithm, scenario)
+    out.update(controller_params or {})
+    return out
+
+
 def column_names(controller: str = "proposed") -> List[str]:
     spec = controller_spec(controller)
     return (["time"] + [f"plant.{s.name}" for s in plant_model.OUTPUTS]
@@ -68,11 +93,10 @@ def simulate(scenario: Scenario, controller: str = "proposed",
              algorithm: str = "gauss-seidel",
              progress: Optional[Callable[[int, int], None]] = None) -> Dict[str, List[float]]:
     """Run ``scenario`` in process; returns the result columns (see ``column_names``)."""
-    if algorithm not in ALGORITHMS:
-        raise ValueError(f"unknown algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
+    cparams = coupled_controller_params(controller_params, algorithm, scenario)
     spec = controller_spec(controller)
     pparams = make_params(PlantParams, plant_params)
-    ctrl = spec.model(make_params(spec.params, controller_params))
+    ctrl = spec.model(make_params(spec.params, cparams))
     phi, theta, psi = scenario.initial_euler
     plant = Remus100Attitude(pparams, initial_state(phi, theta, psi, scenario.initial_omega,
                                                     roll_mode=pparams.roll_mode))
@@ -81,7 +105,8 @@ def simulate(scenario: Scenario, controller: str = "proposed",
     n = scenario.steps
     applied_prev = (0.0, 0.0)
     command_prev = command_older = ctrl.tau_cmd
-    jacobi = algorithm == "jacobi"
+    jacobi = algorithm != "gauss-seidel"
+    direct = algorithm == "jacobi-direct"
     step_ns = step_nanoseconds(h) if jacobi else 0
     for k in range(n + 1):
         t = jacobi_time(k, step_ns) if jacobi else scenario.time(k)
@@ -91,9 +116,10 @@ def simulate(scenario: Scenario, controller: str = "proposed",
             # libcosim's fixed-step algorithm on the exported system (runner/osp.py): every FMU
             # steps on the values transferred after the previous step, and the saturation is an
             # FMU of its own, so a command reaches the plant two steps later (the initial command
-            # before that). Setpoint and disturbance come from a look-ahead source (no delay); the
-            # controller gets the torque applied over the previous interval, as in Gauss-Seidel.
-            applied = scenario.saturate(command_older)
+            # before that); one step with the saturation on the connection (jacobi-direct).
+            # Setpoint and disturbance come from a look-ahead source (no delay); the controller
+            # gets the torque applied over the previous interval, as in Gauss-Seidel.
+            applied = scenario.saturate(command_prev if direct else command_older)
             command_older = command_prev
             command_prev = ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev,
                                      jacobi_time(k + 1, step_ns) - t)

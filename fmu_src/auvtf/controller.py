@@ -25,6 +25,14 @@ the setpoint change that triggers it, and E stays invertible (det E = -(1 - cos 
 sign). Changing the sign is the same as shifting alpha and alpha_d by pi: f_(-eps)(a) = f_eps(a + pi).
 A tie (theta_d = theta exactly) keeps the current sign. ``"positive"`` and ``"negative"`` fix it.
 
+The rate command limit (``rate_command_limit``, beyond the paper): where the kinematic law asks
+for a pitch or yaw rate above the limit, u = [omega_c, alpha_dot] is scaled down as a whole, so
+E u keeps its direction and rho_dot = -s k1 rho (0 < s <= 1) still decreases |rho| (with roll
+locked, mu = 0). The vehicle cannot follow faster rates anyway (15 N m against the pitch damping
+holds at most q = 0.27 rad/s); asking for them after a large upset (a stuck actuator that flips
+the vehicle) drives alpha into the divergent "spinning" mode, from which the loop did not recover
+without the limit (docs/controller.md). 0 turns it off.
+
 The coupling delay (``delay_steps``, ``auvtf.predictor``): with d > 0 the law is evaluated at the
 state predicted for the moment its command will act, and the saturation auxiliary systems compare
 the applied torque they receive with the command that produced it, d steps earlier, not with the
@@ -101,6 +109,9 @@ class SharedControllerParams:
                                           "the commands still in flight")
     predictor_filter_time: float = param(0.5, "s", "low-pass time constant of the delay predictor's "
                                          "unmodelled-moment estimate; 0 = unfiltered")
+    rate_command_limit: float = param(0.5, "rad/s", "largest commanded pitch/yaw rate: u = [omega_c, "
+                                      "alpha_dot] is scaled down as a whole beyond it (beyond the paper); "
+                                      "0 = no limit (the paper's law)")
 
 
 def validate_kinematic(substeps: int, rate_filter_time: float) -> None:
@@ -125,6 +136,7 @@ def validate_controller_params(params: Any, positive: Tuple[str, ...],
         raise ValueError(f"invalid parameter delay_steps = {d!r}: must be an integer in [0, {MAX_DELAY_STEPS}]")
     check_range("predictor_torque_limit", params.predictor_torque_limit, 0.0)
     check_range("predictor_filter_time", params.predictor_filter_time, 0.0, low_open=False)
+    check_range("rate_command_limit", params.rate_command_limit, 0.0, low_open=False)
     for name in positive:
         check_range(name, getattr(params, name), 0.0)
     for name in nonnegative:
@@ -144,7 +156,7 @@ class SampledAttitudeController(ABC):
     state_fields: Tuple[str, ...] = (
         "alpha", "alpha_dot", "rho", "jac", "err", "omega_c", "omega_c_dot", "tau_cmd", "e_w",
         "t_prev", "_r_e_prev", "_roll_rate_prev", "_setpoint", "_r_d", "eps_sign",
-        "_commands_before", "_moment", "_measured_prev")
+        "_commands_before", "_moment", "_measured_prev", "measured_omega", "law_state")
 
     def __init__(self, shared: SharedControllerParams, *, kinematic_gain: Vec3,
                  error_of: ErrorSignal) -> None:
@@ -159,6 +171,7 @@ class SampledAttitudeController(ABC):
         self._error_of = error_of
         self._substeps = shared.substeps
         self._rate_filter_time = shared.rate_filter_time
+        self._rate_command_limit = shared.rate_command_limit
         d = shared.delay_steps
         self.predictor = (DelayPredictor(d, shared.predictor_torque_limit, shared.predictor_filter_time)
                           if d > 0 else None)
@@ -221,6 +234,12 @@ class SampledAttitudeController(ABC):
         r_e = so3.matmul_tn(self._r_d, rotation)
         p, q, r = omega
         u, self.rho, self.jac = self.kinematics.control(r_e, self.alpha, p, self._gain, self._error_of, self.rho)
+        lim = self._rate_command_limit
+        if lim > 0.0:
+            big = max(abs(u[0]), abs(u[1]))
+            if big > lim:
+                s = lim / big
+                u = (s * u[0], s * u[1], s * u[2])
         omega_c = (u[0], u[1])
         self.alpha_dot = u[2]
         if h > 0.0:

@@ -14,14 +14,19 @@ master applies), to the state at t_(k+d); the control law is evaluated there.
 
 The nominal model lacks the disturbance and every model error, and a prediction without them
 drifts (a prototype measured three times the steady-state error at d = 2). So the predictor also
-estimates the unmodelled moment from the innovation of the interval just past::
+estimates the unmodelled moment m from the innovation of the interval just past::
 
-    m_raw = J (omega_measured(t_k) - omega_model(t_k)) / h
+    m <- m + a J (omega_measured(t_k) - omega_model(t_k)) / h,    a = h / (filter_time + h)
 
 with ``omega_model(t_k)`` the nominal one-step prediction from the measured state at t_(k-1)
-under the torque actually applied over that interval (the controller's ``tau_*_applied`` input),
-low-passed with time constant ``filter_time`` and added to the torques of the prediction. It is
-not the IT2-FLS estimate, which serves the control law.
+under the torque actually applied over that interval (the controller's ``tau_*_applied`` input)
+*plus the current estimate m*; m is added to the torques of the prediction. The update is a
+first-order low pass of the innovation whose fixed point is the moment that makes the model
+reproduce the measurement over a step. (Low-passing the raw ``J (omega_meas - omega_model) / h``
+of a model without m instead, as a prototype did, underestimates m wherever the damping is
+steep: the pitch damping 188 q|q| absorbs part of the moment within the step, about 20 % at
+q = 0.12 rad/s; a test checks the fixed point.) It is not the IT2-FLS estimate, which serves
+the control law.
 
 The predictor holds no state of its own (the controller does, in immutable values), so that a
 controller's ``checkpoint`` stays a complete undo point.
@@ -67,15 +72,11 @@ class DelayPredictor:
 
     def moment_estimate(self, previous: Vec2, state_prev: State, state: State,
                         tau_applied: Vec2, h: float) -> Vec2:
-        """The low-passed unmodelled moment after the interval [t - h, t] (pitch, yaw), N m."""
-        model = self._step(state_prev, h, tau_applied, _ZERO3)
-        raw_y = self.nominal.Jy * (state[5] - model[5]) / h
-        raw_z = self.nominal.Jz * (state[6] - model[6]) / h
-        tf = self.filter_time
-        if tf <= 0.0:
-            return (raw_y, raw_z)
-        a = h / (tf + h)
-        return (previous[0] + a * (raw_y - previous[0]), previous[1] + a * (raw_z - previous[1]))
+        """The unmodelled moment (pitch, yaw), N m, updated by the interval [t - h, t]."""
+        model = self._step(state_prev, h, tau_applied, (0.0, previous[0], previous[1]))
+        a = h / (self.filter_time + h)
+        return (previous[0] + a * self.nominal.Jy * (state[5] - model[5]) / h,
+                previous[1] + a * self.nominal.Jz * (state[6] - model[6]) / h)
 
     def predict(self, state: State, in_flight: Sequence[Vec2], moment: Vec2, h: float) -> Tuple[Mat3, Vec3]:
         """(R, omega) after the commands ``in_flight`` (oldest first) have acted, h each."""
