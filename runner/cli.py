@@ -6,6 +6,7 @@
                  [--fmu-dir DIR] [--no-build]
     info [--fmu-dir DIR]
     validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
+    readme [--results DIR] [--readme FILE] [--check]
     fuzz [--cases N] [--seed S] [--fmu NAME ...] [--jobs J] [--batch B] [--json FILE]
 
 Exit status: 0 success, 2 user error (``UsageError``: one line ``error: ...`` on stderr, no
@@ -280,6 +281,8 @@ def _setup_compare(p: argparse.ArgumentParser) -> None:
                    help="worker processes (default: the number of cores)")
     p.add_argument("--stop-time", type=float, default=None, metavar="T",
                    help="shorten every scenario to T seconds (quick checks)")
+    p.add_argument("--no-couplings", action="store_false", dest="couplings",
+                   help="leave out the Jacobi-coupling runs (1 and 2 steps of delay; DIR/coupling/)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--progress", action="store_true", default=None,
                    help="show the progress line even if stderr is not a terminal")
@@ -328,7 +331,8 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         build_fmus(fmu_dir, log=_build_log)
     show = args.progress if args.progress is not None else sys.stderr.isatty()
     try:
-        compare.compare(out, specs, controllers, overrides, args.jobs, show, fmu_dir, args.stop_time)
+        compare.compare(out, specs, controllers, overrides, args.jobs, show, fmu_dir, args.stop_time,
+                        args.couplings)
     except OSError as exc:
         raise UsageError(f"cannot write the results under {out}: {exc}") from None
     return 0
@@ -418,6 +422,36 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     return 0 if outcome.passed else 1
 
 
+def _setup_readme(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--results", default="results", metavar="DIR",
+                   help="a study's directory, with the metrics.json `compare --out DIR` wrote (default: results)")
+    p.add_argument("--readme", default="README.md", metavar="FILE", help="the README to rewrite (default: README.md)")
+    p.add_argument("--check", action="store_true",
+                   help="change nothing; exit 1 if a table of the README differs from the results")
+
+
+def _cmd_readme(args: argparse.Namespace) -> int:
+    from .readme import rewrite, tables
+    from .results import write_files
+    path = Path(args.readme)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise UsageError(f"{path}: {exc.strerror}") from None
+    new = rewrite(text, tables(Path(args.results)))
+    if args.check:
+        if new != text:
+            print(f"{path}: its measured tables differ from {args.results}/metrics.json "
+                  f"(`python -m runner readme --results {args.results}` rewrites them)")
+            return 1
+        print(f"{path}: tables agree with {args.results}/metrics.json")
+        return 0
+    if new != text:
+        write_files({path: lambda f: f.write(new)})
+    print(f"{path}: tables {'rewritten' if new != text else 'already'} from {args.results}/metrics.json")
+    return 0
+
+
 def _setup_fuzz(p: argparse.ArgumentParser) -> None:
     from .fuzz import setup_parser
     setup_parser(p)
@@ -438,6 +472,8 @@ COMMANDS: Dict[str, Command] = {
     "info": Command("list bundled scenarios, controllers and the FMUs' variables", _setup_info, _cmd_info),
     "validate": Command("compare a result CSV with a reference, strictly, at the reference's time points",
                         _setup_validate, _cmd_validate),
+    "readme": Command("rewrite the README's measured tables from a study's metrics.json",
+                      _setup_readme, _cmd_readme),
     "fuzz": Command("drive every FMU with randomized inputs and call sequences; count host crashes, "
                     "non-finite outputs, non-finite inputs accepted", _setup_fuzz, _cmd_fuzz),
 }

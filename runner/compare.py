@@ -30,6 +30,18 @@ from .errors import RunnerError, UsageError
 
 PAPER_SCENARIOS = ("scenario1", "scenario2")
 
+#: The master couplings the study measures besides Gauss-Seidel, as (algorithm, compensated).
+#: Every controller runs compensated (delay_steps set from the topology); the proposed one also
+#: uncompensated (delay_steps = 0), for scale.
+COUPLINGS = (("jacobi-direct", True), ("jacobi", True), ("jacobi-direct", False), ("jacobi", False))
+#: Where the coupling runs go, below the study's directory.
+COUPLING_DIR = "coupling"
+
+
+def coupling_label(algorithm: str, compensated: bool) -> str:
+    """The name of a coupling run's directory: the algorithm, plus '-uncompensated'."""
+    return algorithm if compensated else f"{algorithm}-uncompensated"
+
 
 @dataclass(frozen=True)
 class RunTask:
@@ -42,6 +54,8 @@ class RunTask:
     plant_params: Dict[str, Any]
     out_dir: Path
     fmu_dir: Optional[Path]
+    algorithm: str = "gauss-seidel"
+    coupling: str = ""                  # '' for the study's Gauss-Seidel runs, else coupling_label
 
 
 @dataclass(frozen=True)
@@ -50,6 +64,7 @@ class RunOutcome:
 
     scenario: str
     controller: str
+    coupling: str
     names: Tuple[str, ...]
     data: np.ndarray
     parameters: Dict[str, Dict[str, Any]]
@@ -75,9 +90,9 @@ def _run(task: RunTask) -> RunOutcome:
             _PROGRESS.put((task.index, done, total))
 
     result = master.simulate(task.scenario, task.controller, task.controller_params,
-                             task.plant_params, "gauss-seidel", report, task.fmu_dir)
+                             task.plant_params, task.algorithm, report, task.fmu_dir)
     csv_path, json_path = results.write_result(result, task.out_dir)
-    return RunOutcome(task.scenario.name, task.controller, tuple(result.names), result.data,
+    return RunOutcome(task.scenario.name, task.controller, task.coupling, tuple(result.names), result.data,
                       result.parameters, csv_path, json_path, result.wall_time)
 
 
@@ -142,8 +157,8 @@ def run_study(pool: ProcessPoolExecutor, progress: "mp.Queue[Tuple[int, int, int
             shown = line
     if show_progress:
         sys.stderr.write("\n")
-    order = {(t.scenario.name, t.controller): t.index for t in tasks}
-    return sorted(outcomes, key=lambda o: order[(o.scenario, o.controller)])
+    order = {(t.scenario.name, t.controller, t.coupling): t.index for t in tasks}
+    return sorted(outcomes, key=lambda o: order[(o.scenario, o.controller, o.coupling)])
 
 
 def _plot(args: Tuple[Dict[str, Dict[str, np.ndarray]], Path, str, float, Dict[str, Dict[str, float]]]
@@ -162,19 +177,30 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
 
     by_scenario: Dict[str, Dict[str, Dict[str, np.ndarray]]] = {}
     params: Dict[str, Dict[str, Dict[str, Any]]] = {}
+    coupled: Dict[str, Dict[Tuple[str, str], Dict[str, float]]] = {}
     for o in outcomes:
         cols = {name: o.data[:, i] for i, name in enumerate(o.names)}
+        if o.coupling:
+            limit = scenarios[o.scenario].torque_limit
+            coupled.setdefault(o.scenario, {})[(o.controller, o.coupling)] = \
+                metrics.compute_metrics(cols, limit).as_dict()
+            continue
         by_scenario.setdefault(o.scenario, {})[o.controller] = cols
         params.setdefault(o.scenario, {})[o.controller] = o.parameters.get("controller", {})
     analyzed = {name: report.analyze_scenario(scenarios[name], runs, None, params[name], command_lag=0)
                 for name, runs in by_scenario.items()}
+    for name, runs in coupled.items():
+        analyzed[name].coupling = runs
     figures = {name: pool.submit(_plot, (runs, out / "figures", name, scenarios[name].torque_limit,
                                          analyzed[name].normalized))
                for name, runs in by_scenario.items()}
     per_scenario = {n: a.metrics for n, a in analyzed.items()}
     normalized = {n: a.normalized for n, a in analyzed.items()}
-    csv_path, json_path = metrics.write_metrics_files(out, per_scenario, normalized,
-                                                      {"runs": [str(o.csv_path) for o in outcomes]})
+    csv_path, json_path = metrics.write_metrics_files(
+        out, per_scenario, normalized,
+        {"runs": [str(o.csv_path) for o in outcomes if not o.coupling],
+         "floor": {n: a.floor_ise for n, a in analyzed.items()},
+         "coupling": {n: {f"{c}/{k}": m for (c, k), m in a.coupling.items()} for n, a in analyzed.items()}})
     for name, future in figures.items():
         analyzed[name].figures = future.result()
     report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
@@ -185,8 +211,12 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
 def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str],
             overrides: Mapping[str, Mapping[str, Mapping[str, Any]]], jobs: int,
             show_progress: bool, fmu_dir: Optional[Path] = None,
-            stop_time: Optional[float] = None) -> Dict[str, Any]:
-    """The whole study; ``overrides[controller] = {"controller": {...}, "plant": {...}}``."""
+            stop_time: Optional[float] = None, couplings: bool = True) -> Dict[str, Any]:
+    """The whole study; ``overrides[controller] = {"controller": {...}, "plant": {...}}``.
+
+    With ``couplings`` it also runs every controller under the ``COUPLINGS`` (results under
+    ``<out>/coupling/<algorithm>[-uncompensated]/``) for the report's master-coupling table.
+    """
     from .report import format_normalized_table
 
     check_output_dir(out)
@@ -197,9 +227,16 @@ def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str]
         scenarios[sc.name] = sc
         for controller in controllers:
             ov = overrides[controller]
-            tasks.append(RunTask(len(tasks), sc, controller,
-                                 {**spec.controller_overrides(controller), **ov["controller"]},
-                                 {**spec.plant_overrides(), **ov["plant"]}, out, fmu_dir))
+            cparams = {**spec.controller_overrides(controller), **ov["controller"]}
+            pparams = {**spec.plant_overrides(), **ov["plant"]}
+            tasks.append(RunTask(len(tasks), sc, controller, cparams, pparams, out, fmu_dir))
+            for algorithm, compensated in (COUPLINGS if couplings else ()):
+                if not compensated and controller != "proposed":
+                    continue
+                label = coupling_label(algorithm, compensated)
+                tasks.append(RunTask(len(tasks), sc, controller,
+                                     cparams if compensated else dict(cparams, delay_steps=0), pparams,
+                                     out / COUPLING_DIR / label, fmu_dir, algorithm, label))
     t0 = time.perf_counter()
     jobs = max(1, min(jobs, len(tasks)))
     ctx = _context()
@@ -213,7 +250,8 @@ def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str]
     for name, a in analyzed.items():
         print(format_normalized_table(a.normalized, title=f"{name}: normalized indicators (J_i / sum J)"))
         print()
-    print(f"{len(outcomes)} runs ({sum(t.scenario.steps for t in tasks)} steps) in {runs_time:.1f} s "
+    print(f"{len(outcomes)} runs ({sum(t.scenario.steps for t in tasks)} steps; "
+          f"{sum(1 for t in tasks if t.coupling)} of them under Jacobi couplings) in {runs_time:.1f} s "
           f"on {jobs} processes; with metrics, figures and report {time.perf_counter() - t0:.1f} s")
     for path in (csv_path, json_path, report_path):
         print(f"  {path}")

@@ -54,6 +54,14 @@ class ScenarioResult:
     normalized: Dict[str, Dict[str, float]]          # controller -> indicator -> J_i / sum J_j
     figures: Dict[str, Path] = field(default_factory=dict)               # figure stem -> PNG
     parameters: Dict[str, Dict[str, Any]] = field(default_factory=dict)  # controller -> name -> value
+    floor: Any = None                    # runner.floor.Floor of the scenario, or the reason it has none (str)
+    #: (controller, coupling label) -> metrics of the runs under Jacobi couplings (compare.COUPLINGS)
+    coupling: Dict[Tuple[str, str], Dict[str, float]] = field(default_factory=dict)
+
+    @property
+    def floor_ise(self) -> Optional[float]:
+        """The actuator floor of ISE in the trapezoid rule of the metrics (None without a floor)."""
+        return None if isinstance(self.floor, str) or self.floor is None else self.floor.ise_trapezoid
 
 
 def parameters_used(controller: str, overrides: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
@@ -83,7 +91,17 @@ def analyze_scenario(scenario: Scenario, runs: Mapping[str, M.ColumnSource],
     params = {c: dict(parameters[c]) if parameters and c in parameters else parameters_used(c)
               for c in cols if c in CONTROLLERS}
     return ScenarioResult(scenario.name, scenario.description, scenario.torque_limit, scenario.stop_time,
-                          scenario.step, raw, normalized, figures, params)
+                          scenario.step, raw, normalized, figures, params, scenario_floor(scenario))
+
+
+def scenario_floor(scenario: Scenario) -> Any:
+    """The scenario's actuator floor (``runner.floor``), or why it has none (a scenario that is
+    not a pitch-only manoeuvre); the report says which."""
+    from .floor import actuator_floor
+    try:
+        return actuator_floor(scenario)
+    except ValueError as exc:
+        return f"no actuator floor: {exc}"
 
 
 # --------------------------------------------------------------------------- claims
@@ -303,12 +321,50 @@ def _relative(path: Path, base: Path) -> str:
     return Path(os.path.relpath(Path(path).resolve(), base.resolve())).as_posix()
 
 
+def _floor_section(scen: ScenarioResult) -> List[str]:
+    out = ["### Actuator floor", ""]
+    floor = scen.floor
+    if floor is None or isinstance(floor, str):
+        return out + [str(floor or "no actuator floor computed"), ""]
+    out += [f"The least ISE any controller can reach here: the pitch-only manoeuvre with "
+            f"+-{floor.torque_limit:g} N m held over each {floor.step:g} s step against the plant's "
+            f"damping, restoring moment and the disturbance, optimized ({floor.method}). ISE floor "
+            f"{_fmt(floor.ise_trapezoid, 5)} rad^2 s in the trapezoid rule of the indicators above "
+            f"({_fmt(floor.ise, 5)} in the rectangle rule; a feasible sequence reaches "
+            f"{_fmt(floor.ise_upper, 5)}, the time-optimal bang-bang manoeuvre "
+            f"{_fmt(floor.bang_bang_ise, 5)}). ITSE floor {_fmt(floor.itse_trapezoid, 5)} rad^2 s^2.", ""]
+    rows = [[label(c), _fmt(v["ise"], 5), _fmt(v["ise"] / floor.ise_trapezoid, 4)]
+            for c, v in scen.metrics.items()]
+    out += _md_table(["controller", "ISE (rad^2 s)", "ISE / floor"], rows)
+    return out + [""]
+
+
+def _coupling_section(scen: ScenarioResult) -> List[str]:
+    if not scen.coupling:
+        return []
+    out = ["### Master coupling (Jacobi, 1 and 2 steps of delay)", "",
+           "`jacobi-direct`: a plain Jacobi master, the command reaches the plant one step late; "
+           "`jacobi`: the exported system with a saturation FMU between controller and plant (what "
+           "libcosim runs), two steps late. Compensated: the controller's delay predictor on, "
+           "delay_steps set from the topology; uncompensated: delay_steps = 0. Errors from the "
+           "plant's attitude.", ""]
+    rows = []
+    for (c, coupling), m in scen.coupling.items():
+        gs = scen.metrics.get(c, {}).get("ise", math.nan)
+        rows.append([label(c), f"`{coupling}`", _fmt(m["ise"], 5), _fmt(m["ise"] / gs, 4),
+                     _fmt(m["ss_error_max"], 4), _fmt(m["time_in_saturation"], 4)])
+    out += _md_table(["controller", "coupling", "ISE (rad^2 s)", "ISE / Gauss-Seidel ISE",
+                      "e max, last 20 % (rad)", "time in saturation (s)"], rows, "llrrrr")
+    return out + [""]
+
+
 def _scenario_section(scen: ScenarioResult, base: Path) -> List[str]:
     from .plots import FIGURES
     out = [f"## {scen.name}", "", f"{scen.description} (stop time {scen.stop_time:g} s, step "
            f"{scen.step:g} s, torque limit +-{scen.torque_limit:g} N m).", ""]
     out += ["### Indicators (raw)", ""]
     out += _md_table(["controller"] + [h for _, h in RAW_COLUMNS], _metric_rows(scen, RAW_COLUMNS))
+    out += [""] + _floor_section(scen) + _coupling_section(scen)
     out += ["", "### Normalized indicators J_i / sum_j J_j (paper Fig. 5/12; smaller is better)", ""]
     norm_rows = [[label(c)] + [_fmt(v.get(m, math.nan), 4) for m in M.PAPER_INDICATORS]
                  for c, v in scen.normalized.items()]

@@ -1,0 +1,112 @@
+"""The README's measured tables, written from a study's ``metrics.json`` (never typed in).
+
+``python -m runner readme [--results DIR] [--readme README.md] [--check]`` rewrites every block
+between ``<!-- begin: NAME -->`` and ``<!-- end: NAME -->`` in the README with the table NAME
+made from ``DIR/metrics.json`` (written by ``python -m runner compare --out DIR``); ``--check``
+changes nothing and exits 1 if a block differs from what the results give.
+
+Blocks: ``results`` (the study under Gauss-Seidel: ISE with its ratio to the actuator floor,
+ITSE, CE, saturation, steady state) and ``coupling`` (the Jacobi-coupling runs beside them).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+from typing import Any, Callable, Dict, List, Mapping
+
+from .errors import UsageError
+
+__all__ = ["BLOCKS", "tables", "rewrite", "SCENARIO_TITLES"]
+
+#: How the paper scenarios are titled in the README tables.
+SCENARIO_TITLES = {"scenario1": "1 (theta_d = 90 deg, 800 s)",
+                   "scenario2": "2 (+75 deg, then -75 deg at 500 s)"}
+LABELS = {"proposed": "proposed", "comparison1": "comparison 1", "comparison2": "comparison 2"}
+_MARK = re.compile(r"(<!-- begin: (?P<name>[a-z_]+) -->\n)(?P<body>.*?)(<!-- end: (?P=name) -->)", re.S)
+
+
+def _g(value: Any, digits: int = 3) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    v = float(value)
+    if v != 0.0 and (abs(v) >= 10 ** digits):
+        return f"{v:.0f}"
+    return f"{v:.{digits}g}"
+
+
+def _rows(doc: Mapping[str, Any], make: Callable[[str, str, Mapping[str, Any]], List[List[str]]]) -> List[List[str]]:
+    out: List[List[str]] = []
+    for scenario, per_controller in doc["metrics"].items():
+        first = True
+        for controller, m in per_controller.items():
+            for row in make(scenario, controller, m):
+                out.append([SCENARIO_TITLES.get(scenario, scenario) if first else ""] + row)
+                first = False
+    return out
+
+
+def _table(header: List[str], rows: List[List[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines) + "\n"
+
+
+def results_table(doc: Mapping[str, Any]) -> str:
+    """Gauss-Seidel study: one row per scenario and controller, plus the scenario's floor."""
+    floors = doc.get("floor", {})
+
+    def make(scenario: str, controller: str, m: Mapping[str, Any]) -> List[List[str]]:
+        floor = floors.get(scenario)
+        ratio = m["ise"] / floor if floor else None
+        return [[LABELS.get(controller, controller), _g(m["ise"]), _g(ratio), _g(m["itse"], 4), _g(m["ce"], 4),
+                 _g(m["time_in_saturation"], 2), f"{_g(m['ss_error_mean'], 2)} / {_g(m['ss_error_max'], 2)}"]]
+    rows = _rows(doc, make)
+    for scenario, floor in floors.items():
+        if floor is not None:
+            rows.append([SCENARIO_TITLES.get(scenario, scenario), "actuator floor", _g(floor), "1", "", "", "", ""])
+    return _table(["scenario", "controller", "ISE (rad^2 s)", "ISE / floor", "ITSE (rad^2 s^2)",
+                   "CE (N^2 m^2 s)", "saturated (s)", "steady e mean / max (rad)"], rows)
+
+
+def coupling_table(doc: Mapping[str, Any]) -> str:
+    """The Jacobi-coupling runs (compensated, and the proposed controller uncompensated)."""
+    coupling = doc.get("coupling", {})
+
+    def make(scenario: str, controller: str, m: Mapping[str, Any]) -> List[List[str]]:
+        out = []
+        for key, c in coupling.get(scenario, {}).items():
+            who, _, label = key.partition("/")
+            if who != controller:
+                continue
+            out.append([LABELS.get(controller, controller), f"`{label}`", _g(c["ise"]), _g(c["ise"] / m["ise"]),
+                        _g(c["ss_error_max"], 2), _g(c["time_in_saturation"], 2)])
+        return out
+    return _table(["scenario", "controller", "coupling", "ISE (rad^2 s)", "ISE / Gauss-Seidel ISE",
+                   "steady e max (rad)", "saturated (s)"], _rows(doc, make))
+
+
+BLOCKS: Dict[str, Callable[[Mapping[str, Any]], str]] = {"results": results_table, "coupling": coupling_table}
+
+
+def tables(results_dir: Path) -> Dict[str, str]:
+    """Every block's table from ``results_dir/metrics.json``."""
+    path = Path(results_dir) / "metrics.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UsageError(f"{path}: not found (run `python -m runner compare --out {results_dir}` first)") from None
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{path}: not a metrics file ({exc})") from None
+    return {name: make(doc) for name, make in BLOCKS.items()}
+
+
+def rewrite(text: str, blocks: Mapping[str, str]) -> str:
+    """``text`` with each marked block replaced; UsageError if a block's markers are missing."""
+    found = {m.group("name") for m in _MARK.finditer(text)}
+    missing = sorted(set(blocks) - found)
+    if missing:
+        raise UsageError(f"README has no block {', '.join(missing)} (<!-- begin: NAME --> ... <!-- end: NAME -->)")
+    return _MARK.sub(lambda m: m.group(1) + blocks.get(m.group("name"), m.group("body")) + m.group(4), text)
