@@ -2,54 +2,77 @@
 
 What the bound is. The floor is the minimum, over *all* torque sequences the actuator admits, of
 the ISE ``sum_k e(t_k)^2 h`` (k = 0 .. steps-1, the rectangle rule on the sample grid) of the
-pitch-only problem below. No controller, causal or not, with or without model knowledge, can do
-better on that problem, so ``ise / floor.ise`` (``floor_ratio``) puts every controller's ISE on a
-common scale (1 = as good as the actuator allows). ITSE (``sum_k t_k e(t_k)^2 h``) gets its own
-minimum (a separate optimization: the ISE-optimal and ITSE-optimal manoeuvres differ).
+pitch-only problem below; ITSE (``sum_k t_k e(t_k)^2 h``) gets its own minimum (a separate
+optimization: the ISE- and ITSE-optimal manoeuvres differ slightly). No controller can do better
+on that problem, so ``floor_ratio(ise, floor) = ise / floor.ise`` puts every controller's ISE on
+one scale (1 = as good as the actuator allows).
 
 Assumptions (the pitch-only problem):
 
-- the paper's plant (``auvtf.plant``, ``PlantParams``) with the motion restricted to pitch: roll
-  and yaw at rest (p = r = 0, roll angle 0, heading equal to the constant psi_d; the yaw axis
-  is assumed to cancel its own disturbance). With p = r = 0 the pitch row of the plant is
-  ``Jy q_dot = tau_y + tau_d_y + M_qq q|q| + M_uq u0 q + zgW g_x``, ``g_x = 2 (q1 q3 - q0 q2)
-  = -sin(theta)`` for a pure pitch rotation (the restoring moment pulls toward level) and
-  ``theta_dot = q``; the attitude error is ``e = |theta_d - theta|``;
-- the scenario's torque limit ``|tau_y| <= torque_limit`` and its pitch disturbance, both held
-  constant over each communication interval (zero-order hold on the sample grid t_k = k h, as the
-  master applies them); the pitch dynamics are integrated with the plant's RK4 sub-step
-  (``PlantParams.max_internal_step``), so the discrete problem is the plant's up to ~1e-8 rad;
-- the pitch angle stays within pi of the setpoint (the short way round; verified on the result).
+- the paper's plant (``auvtf.plant``, ``PlantParams``) restricted to pitch: roll and yaw at rest
+  (p = r = 0, roll angle 0, heading equal to the constant psi_d; the yaw axis cancels its own
+  disturbance). With p = r = 0 the pitch row of ``rate_function`` is
+  ``Jy q_dot = tau_y + tau_d_y + M_qq q|q| + M_uq u0 q + zgW g_x`` with
+  ``g_x = 2 (q1 q3 - q0 q2) = -sin(theta)`` for a pure pitch rotation (the restoring moment pulls
+  toward level), ``theta_dot = q``, and the attitude error is ``e = |theta_d - theta|``;
+- the scenario's torque limit ``|tau_y| <= torque_limit`` and its pitch disturbance
+  ``Scenario.disturbance(t_k)``, both held over each communication interval [t_k, t_k+1)
+  (zero-order hold on the sample grid t_k = k h, as the master applies them); the dynamics are
+  integrated by RK4 at the plant's sub-step (``PlantParams.max_internal_step``): the pitch
+  trajectories agree with the plant's own integrator (``auvtf.plant.stepper``) to ~1e-9 rad, the
+  exact ODE differs from both by the plant's integration error (~4e-7 rad, ~2e-7 of ISE);
+- ISE and ITSE with the rectangle rule on the sample grid, k = 0 .. steps-1;
+- the pitch stays within pi of the setpoint (the short way round; checked on the result);
+- preview (setpoint changes after t = 0): by default (``preview=False``) a change is not known
+  before the first sample that shows it (the master hands the controller theta_d(t_k) only), and
+  the vehicle is at rest at the previous setpoint then: the floor is that of a controller without
+  preview that has settled (one that sits off the old setpoint toward the new one, or is still
+  moving, is outside this assumption). With ``preview=True`` the schedule is known in advance and the bound
+  is the unrestricted whole-horizon minimum: the optimum then starts moving several seconds
+  *before* the step (half the error of the manoeuvre is moved in front of the step), which no
+  causal, setpoint-agnostic controller can do; for Scenario 2 it is about a third of the
+  no-preview floor. Changes closer together than a settling time are merged into one window in
+  which the optimizer may anticipate (so the result stays a lower bound).
 
-How it is computed (a direct transcription, single shooting on the ZOH torque sequence). Each
-setpoint change opens a manoeuvre window of samples: the first starts at t = 0 from the
-scenario's initial state, a later one ``ANTICIPATION`` s before its change (the optimum may start
-moving before the step, a non-causal controller could) and each lasts until the error has long
-settled (``SETTLE`` s plus three times the time-optimal manoeuvre time). Within a window the
-torques (and, for a later window, the state at its start) are the decision variables; the cost is
-minimized by L-BFGS-B with the torque bounds and an exact discrete adjoint gradient of the
-RK4-integrated dynamics, initialized from the time-optimal bang-bang manoeuvre (one switch,
-found by shooting) followed by the holding torque.
+How it is computed: a direct transcription (single shooting on the ZOH torque sequence) per
+manoeuvre window. Window j starts at its setpoint change (no preview, from rest at the previous
+setpoint; the first window from the scenario's initial state) or ``tf_j / 2 + SETTLE`` seconds
+before it (preview, from a free start state; the optimum starts moving about tf_j / 2 early) and
+lasts ``tf_j + SETTLE`` seconds after it, tf_j the time-optimal manoeuvre time (the optimum
+holds e ~ 0 after arrival; longer windows change the bound by < 1e-9 relative).
+The window problem, with the torques (and a free start state) as decision variables in their
+bounds, is solved by a control-limited iterative LQR (Gauss-Newton
+DDP: exact RK4 interval Jacobians, scalar box constraint by clamping), initialized from the
+time-optimal bang-bang manoeuvre (one switch, found by shooting) followed by the holding torque,
+and polished/checked by scipy's L-BFGS-B with the exact discrete adjoint gradient (it stops at
+once at a KKT point; the Frank-Wolfe gap is reported per manoeuvre). On a grid finer than
+``COARSE_STEP`` the solution on the coarse grid (expanded) is the initial guess instead. L-BFGS-B alone needs
+~2000 iterations (~45 s for Scenario 1) on this ill-conditioned problem; iLQR converges in 10-30
+iterations at h = 0.1 s (30-100 at h = 0.01 s, 100-200 for the chattering optimum of a
+frictionless double integrator). Run time: ~0.1 s (Scenario 1), ~0.3 s (Scenario 2), ~1 s
+(Scenario 2 with preview); the h = 0.01 s variants ~1-3 s (preview ~7 s).
 
-Why the sum of window minima is a lower bound of the whole-horizon minimum: every ISE term is
->= 0, so dropping the samples outside the windows (the holds between and after manoeuvres)
-cannot raise the minimum, and a later window starts from a *free* state, bounded only by the
-rate any admissible trajectory can reach (``|q| <= q_max``, where damping balances the largest
-torque), a superset of the states reachable at that time; the windowed problems then share no
-variables, and the minimum of the sum splits into the sum of minima. The bound is tight: a
-feasible whole-horizon torque sequence built from the window optima (holding torque and a small
-stabilizing correction in between, all within the limit) is simulated and its ISE reported as
-``ise_upper``; ``ise_upper - ise`` is the certified gap (about 1e-6 relative for the paper's
-scenarios). "Minimum" is meant up to the solver's tolerance and assumes the local optimizer finds
-the global minimum of each window (the problem is non-convex through the damping and the
-restoring moment; for the linear double integrator it is a convex QP and the test suite checks
-the result against an independent QP solver).
+Why the sum of window minima is a lower bound: every ISE term is >= 0, so dropping the samples
+outside the windows (holds between and after manoeuvres) cannot raise the minimum. Without
+preview the windows have fixed start states and share no variables, so the minimum over the
+union is the sum of minima. With preview a later window starts from a *free* state bounded only
+by the largest rate an admissible trajectory can have (``|q| <= q_max``, where damping beats the
+largest torque, restoring moment and disturbance), a superset of the states reachable then.
+The bound is tight: a feasible whole-horizon torque sequence made of the window optima with the
+holding torque plus a small stabilizing correction in between (all within the limit) is
+simulated and its ISE reported as ``ise_upper``, so the minimum lies in [ise, ise_upper];
+``Floor.gap`` is that interval relative to ``ise`` (3e-8 .. 2e-6 for the paper's scenarios).
+"Minimum" is up to the solver's tolerance, assuming the local solver finds the global minimum
+of each window (non-convex through damping and restoring moment; for the linear double
+integrator the problem is a convex QP and the tests certify the result as its global minimum
+to < 1e-6 relative with an independent duality-gap computation). The solver stops at a relative
+improvement of 1e-13 per iteration; the reported ``Manoeuvre.kkt`` (Frank-Wolfe gap) is
+1e-9 .. 1e-7 for the paper's scenarios.
 
-The project's metrics module (``runner.metrics``) integrates ISE with the trapezoid rule instead;
-``ise_trapezoid`` is the matching lower bound: trapezoid = rectangle - h e_0^2 / 2 + h e_N^2 / 2
-on the same samples, so the rectangle floor minus ``h e_0^2 / 2`` bounds it from below (e_0 is
-fixed by the initial state). For ITSE the k = 0 term vanishes, so the rectangle floor also bounds
-the trapezoid ITSE.
+Quadrature of ``runner.metrics``: it integrates ISE and ITSE with the trapezoid rule.
+Trapezoid = rectangle - h e_0^2 / 2 + h e_N^2 / 2 on the same samples, and e_0 is fixed by the
+initial state, so ``ise_trapezoid = ise - h e_0^2 / 2`` bounds the trapezoid ISE from below;
+t_0 e_0^2 = 0, so the rectangle ITSE floor also bounds the trapezoid ITSE (``itse_trapezoid``).
 """
 
 from __future__ import annotations
@@ -57,7 +80,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
-from typing import List, Sequence, Tuple
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy.optimize import brentq, minimize
@@ -65,38 +88,40 @@ from scipy.optimize import brentq, minimize
 from auvtf.plant import PlantParams, internal_steps
 from auvtf.scenario import Scenario
 
-__all__ = ["Floor", "Manoeuvre", "actuator_floor", "floor_ratio", "pitch_trajectory",
-           "ANTICIPATION", "SETTLE"]
+__all__ = ["Floor", "Manoeuvre", "actuator_floor", "floor_ratio", "pitch_trajectory", "SETTLE",
+           "COARSE_STEP"]
 
-#: Seconds before a setpoint change at which its manoeuvre window starts (free initial state).
-ANTICIPATION = 5.0
-#: Settling time (s) added to three times the time-optimal manoeuvre time to size a window.
-SETTLE = 10.0
-#: Gains of the stabilizing correction the feasible (upper-bound) sequence uses between windows.
+#: Communication steps finer than this are first solved on a grid of about this step, whose
+#: solution (expanded) initializes the fine problem.
+COARSE_STEP = 0.1
+#: Seconds added to the time-optimal manoeuvre time tf to size a window (settling margin): it
+#: lasts tf + SETTLE after its change and (preview) starts tf / 2 + SETTLE before it.
+SETTLE = 3.0
+#: Gains (N m/rad, N m s/rad) of the stabilizing correction of the feasible (upper-bound)
+#: sequence between windows, on top of the exact holding torque.
 _HOLD_KP, _HOLD_KD = 20.0, 25.0
-
-METHOD = ("direct single-shooting transcription of the pitch-only problem on the ZOH torque grid "
-          "(RK4 at the plant's sub-step), L-BFGS-B with torque bounds and exact discrete adjoint "
-          "gradient, initialized from the time-optimal bang-bang manoeuvre; one window per setpoint "
-          "change, later windows from a free rate-bounded start state (sum of window minima is a "
-          "lower bound)")
-
+#: A state this close to rest at the setpoint under the holding torque stays there (to rounding):
+#: the feasible sequence's simulation skips such intervals.
+_AT_REST = 1e-13
 
 @dataclass(frozen=True)
 class Manoeuvre:
-    """One manoeuvre window of the floor (sample indices [first, stop), times in s)."""
+    """One manoeuvre window of the floor: samples t_k in [start, stop)."""
 
-    start: float                 #: window start time t_first (s)
-    stop: float                  #: window end time t_stop (s), exclusive
-    theta_from: float            #: pitch at the window start (rad; for a free start, the optimum's)
-    theta_to: float              #: setpoint the window ends on (rad)
-    free_start: bool             #: True when the start state is a decision variable
+    start: float                 #: window start time (s)
+    stop: float                  #: window end time (s), exclusive
+    theta_from: float            #: pitch at the window start (rad; for a free start the optimum's)
+    theta_to: float              #: setpoint at the window's end (rad)
+    start_state: str             #: "initial" (scenario), "rest" (at the previous setpoint) or "free"
     ise: float                   #: minimum of the window's ISE terms (rad^2 s)
     itse: float                  #: minimum of the window's ITSE terms (rad^2 s^2)
-    bang_bang_switch: float      #: switch time of the time-optimal manoeuvre (s, absolute)
-    bang_bang_arrival: float     #: arrival time of the time-optimal manoeuvre (s, absolute)
+    bang_bang_switch: float      #: switch time of the (last) time-optimal manoeuvre (s, absolute)
+    bang_bang_arrival: float     #: its arrival time (s, absolute)
     bang_bang_ise: float         #: window ISE of the bang-bang initialization (rad^2 s)
-    iterations: int              #: L-BFGS-B iterations of the ISE solve
+    iterations: int              #: iLQR iterations of the ISE solve
+    #: Frank-Wolfe gap of the ISE result, sum_j (g_j u_j + L |g_j|) / ise with g the gradient:
+    #: 0 at a KKT point; for a convex window the global minimum is at most this fraction lower
+    kkt: float
 
 
 @dataclass(frozen=True)
@@ -106,21 +131,33 @@ class Floor:
     ise: float                   #: lower bound of ISE, rectangle rule (rad^2 s)
     itse: float                  #: lower bound of ITSE, rectangle rule (rad^2 s^2)
     method: str                  #: how the bound was computed
+    preview: bool                #: True when setpoint changes may be anticipated
     ise_trapezoid: float         #: lower bound of the trapezoid-rule ISE of runner.metrics
     itse_trapezoid: float        #: lower bound of the trapezoid-rule ITSE of runner.metrics
     ise_upper: float             #: ISE of a feasible whole-horizon sequence (certifies tightness)
-    itse_upper: float            #: ITSE of a feasible whole-horizon sequence (its own optimum)
+    itse_upper: float            #: ITSE of a feasible whole-horizon sequence (ITSE optimum's)
     bang_bang_ise: float         #: ISE of time-optimal bang-bang + hold (the heuristic estimate)
     step: float                  #: communication step h (s)
-    torque_limit: float          #: |tau_y| bound used (N m)
+    torque_limit: float          #: |tau_y| bound (N m)
     manoeuvres: Tuple[Manoeuvre, ...] = ()
-    #: the feasible ISE-optimal pitch torque sequence (N m), one value per interval [t_k, t_k+1)
+    #: the feasible ISE-optimal pitch control torque (N m), one value per interval [t_k, t_k+1)
     torque: Tuple[float, ...] = field(default=(), repr=False, compare=False)
+    #: the feasible ITSE-optimal pitch control torque (N m), likewise
+    torque_itse: Tuple[float, ...] = field(default=(), repr=False, compare=False)
 
     @property
     def gap(self) -> float:
-        """Relative optimality gap (ise_upper - ise) / ise of the ISE bound (0 when ise = 0)."""
+        """Relative certified optimality gap (ise_upper - ise) / ise (0 when ise = 0)."""
         return (self.ise_upper - self.ise) / self.ise if self.ise > 0.0 else 0.0
+
+
+def _method(preview: bool) -> str:
+    return ("direct single-shooting transcription of the pitch-only problem on the ZOH torque grid "
+            "(RK4 at the plant's sub-step), one window per setpoint change "
+            + ("(preview: free rate-bounded start before the change)" if preview else
+               "(no preview: from rest at the previous setpoint when the change is visible)")
+            + "; control-limited iLQR from the time-optimal bang-bang manoeuvre, polished and "
+              "KKT-checked by scipy L-BFGS-B with the exact discrete adjoint gradient")
 
 
 # --------------------------------------------------------------------------- pitch dynamics
@@ -217,10 +254,10 @@ def _advance_tangent(m: _Pitch, th: float, q: float, u: float) -> Tuple[float, .
 
 
 def pitch_trajectory(scenario: Scenario, plant: PlantParams, torque: Sequence[float]) -> np.ndarray:
-    """Pitch angles theta(t_k), k = 0..len(torque), of the pitch-only plant under ``torque``.
+    """Pitch angles theta(t_k), k = 0..len(torque), of the floor's pitch-only model under ``torque``.
 
     ``torque[k]`` is the control torque held over [t_k, t_k+1); the scenario's pitch disturbance
-    is added, the start is the scenario's initial pitch and pitch rate. No saturation is applied.
+    is added, the start is the scenario's initial pitch and pitch rate; no saturation.
     """
     m = _pitch_model(scenario, plant)
     th, q = float(scenario.initial_euler[1]), float(scenario.initial_omega[1])
@@ -260,38 +297,42 @@ def _window_cost(m: _Pitch, x0: Tuple[float, float], u: np.ndarray, dist: np.nda
 
 
 def _rate_bound(plant: PlantParams, limit: float, dist_max: float) -> float:
-    """Largest |q| an admissible trajectory can sustain: damping balances the largest torque.
+    """Largest |q| an admissible trajectory can keep: above it the damping beats every torque.
 
-    Above it, |q| decreases whatever the torque (for M_qq < 0 or M_uq u0 < 0); inf without damping.
+    With ``a = -M_qq >= 0``, ``b = -M_uq u0 >= 0`` and ``c = limit + max|tau_d| + |zgW|``,
+    ``Jy d|q|/dt <= c - a q^2 - b |q| < 0`` beyond the positive root; inf without damping.
     """
     a, b = -plant.M_qq, -plant.M_uq * plant.u0
     c = limit + dist_max + abs(plant.zgW)
-    if a > 0.0:
-        return (-b + math.sqrt(b * b + 4.0 * a * c)) / (2.0 * a) if b >= 0.0 else math.inf
-    if b > 0.0:
+    if a < 0.0 or b < 0.0 or (a == 0.0 and b == 0.0):
+        return math.inf
+    if a == 0.0:
         return c / b
-    return math.inf
+    return (-b + math.sqrt(b * b + 4.0 * a * c)) / (2.0 * a)
 
 
 def _bang_bang(m: _Pitch, x0: Tuple[float, float], target: float, limit: float
                ) -> Tuple[float, float]:
-    """Time-optimal rest-to-rest-like manoeuvre (continuous time, no disturbance): one switch.
+    """Time-optimal manoeuvre to rest at ``target`` (continuous time, no disturbance): one switch.
 
     Accelerate with sign * limit until ``ts``, brake with -sign * limit until the rate is zero;
     ``ts`` is found by shooting so that the stop is at ``target``. Returns (ts, tf) relative to
     the start. Raises ValueError when the target cannot be reached this way.
     """
-    dt = 0.002
+    dt = 0.005
     fine = replace(m, h=dt, n=1)
     sign = 1.0 if target >= x0[0] else -1.0
     t_max = 600.0
 
     def stop_angle(ts: float) -> Tuple[float, float]:
         th, q, t = x0[0], x0[1], 0.0
-        while t < ts - 1e-12:
-            step = min(dt, ts - t)
-            th, q = _advance(replace(fine, h=step), th, q, sign * limit)
-            t += step
+        whole = int(ts / dt)
+        for _ in range(whole):
+            th, q = _advance(fine, th, q, sign * limit)
+        rest = ts - whole * dt
+        if rest > 0.0:
+            th, q = _advance(replace(fine, h=rest), th, q, sign * limit)
+        t = ts
         while sign * q > 0.0 and t < t_max:
             th_prev, q_prev = th, q
             th, q = _advance(fine, th, q, -sign * limit)
@@ -311,7 +352,7 @@ def _bang_bang(m: _Pitch, x0: Tuple[float, float], target: float, limit: float
         hi *= 2.0
         if hi > t_max:
             raise ValueError("target not reachable by a bang-bang manoeuvre")
-    ts = brentq(miss, 0.0, hi, xtol=1e-9)
+    ts = brentq(miss, 0.0, hi, xtol=1e-7)
     return ts, stop_angle(ts)[1]
 
 
@@ -340,31 +381,27 @@ def _zoh_profile(t0: float, h: float, n: int, ts: float, tf: float, sign: float,
 class _Window:
     first: int                    # first sample index
     stop: int                     # one past the last sample index
-    free_start: bool
-    change: int                   # sample index of the (last) setpoint change it contains
+    start_state: str              # "initial", "rest" or "free"
+    changes: Tuple[int, ...]      # indices (into the change list) of the manoeuvres inside
 
 
-def _windows(scenario: Scenario, targets: np.ndarray, lengths: Sequence[int]) -> List[_Window]:
-    """Manoeuvre windows: one per setpoint change (merged when they would overlap).
+def _windows(changes: Sequence[int], lengths: Sequence[int], ahead: Sequence[int], n: int,
+             preview: bool) -> List[_Window]:
+    """Disjoint manoeuvre windows, one per setpoint change, merged where they would overlap.
 
-    ``lengths[j]`` is the number of samples window j needs after change j (settling included).
+    ``changes[j]`` is the first sample of setpoint j (``changes[0] = 0``), ``lengths[j]`` the
+    samples its manoeuvre needs after it, ``ahead[j]`` the samples before it (preview only).
     """
-    n = len(targets)
-    h = scenario.step
-    changes = [0] + [k for k in range(1, n) if targets[k] != targets[k - 1]]
-    ahead = int(math.ceil(ANTICIPATION / h - 1e-9))
     out: List[_Window] = []
-    j = 0
-    while j < len(changes):
-        first = 0 if j == 0 else changes[j] - ahead
-        if out and first < out[-1].stop:
-            first = out[-1].stop           # only happens when merging was not possible
-        end = changes[j] + lengths[j]
-        while j + 1 < len(changes) and changes[j + 1] - ahead <= end:
-            j += 1                          # the next manoeuvre starts before this one settles
-            end = max(end, changes[j] + lengths[j])
-        out.append(_Window(first, min(end, n), j > 0 and first > 0, changes[j]))
-        j += 1
+    for j, c in enumerate(changes):
+        first = c - (ahead[j] if preview else 0) if j > 0 else 0
+        end = min(c + lengths[j], n)
+        if out and first < out[-1].stop:      # previous manoeuvre not settled: one window
+            w = out[-1]
+            out[-1] = _Window(w.first, max(w.stop, end), w.start_state, w.changes + (j,))
+            continue
+        kind = "initial" if j == 0 else ("free" if preview else "rest")
+        out.append(_Window(max(first, 0), end, kind, (j,)))
     return out
 
 
@@ -372,165 +409,348 @@ def _check_pitch_only(scenario: Scenario) -> None:
     phi0, _, psi0 = scenario.initial_euler
     p0, _, r0 = scenario.initial_omega
     if phi0 != 0.0 or p0 != 0.0 or r0 != 0.0:
-        raise ValueError("actuator floor: the pitch-only problem needs roll angle, roll and yaw rate 0 at start")
+        raise ValueError("actuator floor: the pitch-only problem needs roll angle, roll rate and "
+                         "yaw rate 0 at the start")
     if any(seg.psi_d != psi0 for seg in scenario.setpoints):
         raise ValueError("actuator floor: the pitch-only problem needs psi_d equal to the initial heading")
 
 
-def _solve_window(m: _Pitch, w: _Window, x0: Tuple[float, float], u0: np.ndarray, dist: np.ndarray,
-                  target: np.ndarray, weight: np.ndarray, limit: float, q_max: float
-                  ) -> Tuple[float, np.ndarray, Tuple[float, float], int]:
-    """Minimize the window cost over the torques (and the start state when free)."""
+def _rollout(m: _Pitch, x0: Tuple[float, float], u: Sequence[float], dist: Sequence[float]
+             ) -> Tuple[List[float], List[float], List[Tuple[float, ...]]]:
+    """Pitch angles, rates and per-interval Jacobians along the window's trajectory."""
+    th, q = x0
+    ths, qs, jac = [th], [q], []
+    for i in range(len(u)):
+        r = _advance_tangent(m, th, q, u[i] + dist[i])
+        th, q = r[0], r[1]
+        ths.append(th)
+        qs.append(q)
+        jac.append(r[2:])
+    return ths, qs, jac
+
+
+def _cost(ths: Sequence[float], target: Sequence[float], weight: Sequence[float]) -> float:
+    return math.fsum(w * (t - th) ** 2 for th, t, w in zip(ths, target, weight))
+
+
+def _ilqr(m: _Pitch, x0: Tuple[float, float], free_start: bool, u0: Sequence[float],
+          dist: Sequence[float], target: Sequence[float], weight: Sequence[float], limit: float,
+          q_max: float, max_iter: int = 300, tol: float = 1e-13
+          ) -> Tuple[float, List[float], Tuple[float, float], int]:
+    """Control-limited iterative LQR (Gauss-Newton DDP) on the window problem.
+
+    Each iteration linearizes the RK4 dynamics along the current trajectory (exact interval
+    Jacobians), solves the LQ subproblem backward with the scalar box constraint handled by
+    clamping the feedforward step (and zeroing the feedback gain where it clamps), then rolls
+    the new policy out through the nonlinear dynamics with a backtracking line search.
+    A free start state (later windows) takes a Newton step on the value function at i = 0,
+    with ``|q| <= q_max``. Returns (cost, torques, start state, iterations).
+    """
     n = len(u0)
-    free = w.free_start
-    scale = limit
+    u = [min(max(float(v), -limit), limit) for v in u0]
+    x = (float(x0[0]), float(x0[1]))
+    ths, qs, jac = _rollout(m, x, u, dist)
+    cost = _cost(ths, target, weight)
+    wmax = max(weight) if n else 1.0
+    mu, mu_min = 0.0, 1e-12 * wmax
+    # Proximal damping of the torque steps (does not move the fixed point): keeps the nearly
+    # flat directions (fast torque wiggles after arrival, which barely move theta) from taking
+    # huge clamped steps that spoil the line search on fine grids.
+    damp = 2e-10 * (sum(weight) / len(weight) if n else 1.0)
+    it = 0
+    for it in range(1, max_iter + 1):
+        # ---- backward pass (regularization mu on V_xx for the gains)
+        while True:
+            e = target[n] - ths[n]
+            vx0, vx1 = -2.0 * weight[n] * e, 0.0
+            v00, v01, v11 = 2.0 * weight[n], 0.0, 0.0
+            ks = [0.0] * n
+            gains = [(0.0, 0.0)] * n
+            dv1 = dv2 = 0.0
+            ok = True
+            for i in range(n - 1, -1, -1):
+                a00, a01, a02, a10, a11, a12 = jac[i]
+                qx0 = a00 * vx0 + a10 * vx1
+                qx1 = a01 * vx0 + a11 * vx1
+                qu = a02 * vx0 + a12 * vx1
+                va00, va01 = v00 * a00 + v01 * a10, v00 * a01 + v01 * a11
+                va10, va11 = v01 * a00 + v11 * a10, v01 * a01 + v11 * a11
+                qxx00 = a00 * va00 + a10 * va10
+                qxx01 = a00 * va01 + a10 * va11
+                qxx11 = a01 * va01 + a11 * va11
+                vb0, vb1 = v00 * a02 + v01 * a12, v01 * a02 + v11 * a12
+                quu = a02 * vb0 + a12 * vb1
+                qux0, qux1 = vb0 * a00 + vb1 * a10, vb0 * a01 + vb1 * a11
+                rb0, rb1 = vb0 + mu * a02, vb1 + mu * a12
+                ruu = a02 * rb0 + a12 * rb1 + damp
+                rux0, rux1 = rb0 * a00 + rb1 * a10, rb0 * a01 + rb1 * a11
+                if not ruu > 0.0:
+                    ok = False
+                    break
+                k = -qu / ruu
+                lo, hi = -limit - u[i], limit - u[i]
+                if k <= lo:
+                    k, g0, g1 = lo, 0.0, 0.0
+                elif k >= hi:
+                    k, g0, g1 = hi, 0.0, 0.0
+                else:
+                    g0, g1 = -rux0 / ruu, -rux1 / ruu
+                ks[i] = k
+                gains[i] = (g0, g1)
+                dv1 += k * qu
+                dv2 += 0.5 * k * k * quu
+                vx0 = qx0 + g0 * quu * k + g0 * qu + qux0 * k
+                vx1 = qx1 + g1 * quu * k + g1 * qu + qux1 * k
+                v00 = qxx00 + g0 * quu * g0 + 2.0 * g0 * qux0
+                v01 = qxx01 + g0 * quu * g1 + g0 * qux1 + qux0 * g1
+                v11 = qxx11 + g1 * quu * g1 + 2.0 * g1 * qux1
+                e = target[i] - ths[i]
+                vx0 -= 2.0 * weight[i] * e
+                v00 += 2.0 * weight[i]
+            if ok:
+                break
+            mu = max(mu_min, 10.0 * mu)
+        # ---- start-state step (free start): minimize vx d + d V d / 2 with q in bounds
+        d0 = d1 = 0.0
+        if free_start:
+            r00, r11 = v00 + mu, v11 + mu
+            det = r00 * r11 - v01 * v01
+            if det > 0.0:
+                d0 = (-vx0 * r11 + v01 * vx1) / det
+                d1 = (-vx1 * r00 + v01 * vx0) / det
+                q_new = x[1] + d1
+                if abs(q_new) > q_max:
+                    d1 = math.copysign(q_max, q_new) - x[1]
+                    d0 = -(vx0 + v01 * d1) / r00
+                dv1 += vx0 * d0 + vx1 * d1
+                dv2 += 0.5 * (v00 * d0 * d0 + 2.0 * v01 * d0 * d1 + v11 * d1 * d1)
+        if -(dv1 + dv2) <= tol * max(cost, 1e-300) and mu <= mu_min:
+            break                                   # no predicted decrease left: converged
+        # ---- forward pass with backtracking
+        accepted = False
+        alpha = 1.0
+        while alpha > 1e-3:
+            th, q = x[0] + alpha * d0, x[1] + alpha * d1
+            x_new = (th, q)
+            u_new = [0.0] * n
+            t_new, q_new_l, j_new = [th], [q], []
+            for i in range(n):
+                g0, g1 = gains[i]
+                v = u[i] + alpha * ks[i] + g0 * (th - ths[i]) + g1 * (q - qs[i])
+                u_new[i] = v = min(max(v, -limit), limit)
+                r = _advance_tangent(m, th, q, v + dist[i])
+                th, q = r[0], r[1]
+                t_new.append(th)
+                q_new_l.append(q)
+                j_new.append(r[2:])
+            c_new = _cost(t_new, target, weight)
+            expected = -(alpha * dv1 + alpha * alpha * dv2)
+            if c_new < cost and (cost - c_new) >= 1e-4 * expected:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            if mu >= 1e6 * wmax or -(dv1 + dv2) <= 1e-12 * cost:
+                break                               # nothing left to gain beyond rounding
+            mu = max(1e-6 * wmax, 10.0 * mu)
+            continue
+        improvement = cost - c_new
+        u, x, ths, qs, jac, cost = u_new, x_new, t_new, q_new_l, j_new, c_new
+        mu = 0.0 if alpha == 1.0 else mu
+        if improvement <= tol * cost:
+            break
+    return cost, u, x, it
+
+
+def _solve_window(m: _Pitch, free_start: bool, x0: Tuple[float, float], u0: np.ndarray,
+                  dist: np.ndarray, target: np.ndarray, weight: np.ndarray, limit: float,
+                  q_max: float) -> Tuple[float, np.ndarray, Tuple[float, float], int, float]:
+    """Minimize the window cost over the torques (and the start state when free).
+
+    iLQR to convergence, then scipy's L-BFGS-B from its result with the exact adjoint gradient
+    (a polish and a check: it stops at once at a KKT point). Returns (cost, torques, start state,
+    iLQR iterations, Frank-Wolfe gap of the torques relative to the cost).
+    """
+    _, u, x, it = _ilqr(m, x0, free_start, u0, dist.tolist(), target.tolist(), weight.tolist(),
+                        limit, q_max)
+    n = len(u)
+    qb = None if math.isinf(q_max) else q_max
 
     def fun(z: np.ndarray) -> Tuple[float, np.ndarray]:
-        x = (z[n], z[n + 1]) if free else x0
-        c, g, gx = _window_cost(m, x, z[:n] * scale, dist, target, weight)
-        grad = np.concatenate([g * scale, gx]) if free else g * scale
-        return c, grad
+        xs = (float(z[n]), float(z[n + 1])) if free_start else x0
+        c, g, gx = _window_cost(m, xs, z[:n] * limit, dist, target, weight)
+        return c, (np.concatenate([g * limit, gx]) if free_start else g * limit)
 
-    z0 = u0 / scale
     bounds = [(-1.0, 1.0)] * n
-    if free:
-        z0 = np.concatenate([z0, x0])
-        qb = None if math.isinf(q_max) else q_max
+    z0 = np.asarray(u) / limit
+    if free_start:
+        z0 = np.concatenate([z0, x])
         bounds += [(None, None), (None if qb is None else -qb, qb)]
+    c0, _ = fun(z0)
     res = minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=bounds,
-                   options={"maxiter": 5000, "maxfun": 10000, "ftol": 1e-15, "gtol": 1e-10,
-                            "maxcor": 30})
-    z = res.x
-    c, _ = fun(z)
-    x = (float(z[n]), float(z[n + 1])) if free else x0
-    return c, np.clip(z[:n], -1.0, 1.0) * scale, x, int(res.nit)
+                   options={"maxiter": 20, "ftol": 1e-15, "gtol": 1e-10, "maxcor": 30})
+    z = np.clip(res.x, -1.0, 1.0) if not free_start else np.concatenate([np.clip(res.x[:n], -1.0, 1.0), res.x[n:]])
+    c, g = fun(z)
+    if not c < c0:
+        z, (c, g) = z0, fun(z0)
+    # Frank-Wolfe gap of the torques: the decrease the linearization promises within the box.
+    fw = float(np.dot(g[:n], z[:n]) + np.sum(np.abs(g[:n]))) / c if n and c > 0.0 else 0.0
+    xs = (float(z[n]), float(z[n + 1])) if free_start else x0
+    return c, z[:n] * limit, xs, it, max(fw, 0.0)
 
 
-def _feasible_sequence(m: _Pitch, scenario: Scenario, windows: List[_Window], controls: List[np.ndarray],
-                       targets: np.ndarray, dist: np.ndarray, limit: float) -> np.ndarray:
-    """A whole-horizon admissible torque sequence: window optima open loop, between and after
-    them the holding torque plus a small PD correction (clipped to the limit)."""
+def _feasible_cost(m: _Pitch, x_init: Tuple[float, float], windows: Sequence[_Window],
+                   controls: Sequence[np.ndarray], targets: np.ndarray, dist: np.ndarray,
+                   limit: float) -> Tuple[float, float, float, np.ndarray]:
+    """Simulate a whole-horizon admissible sequence: (ISE, ITSE, max |theta_d - theta|, torques).
+
+    ISE and ITSE use the wrapped error angle; the maximum is of the unwrapped difference.
+
+    In each window its optimized torques are applied open loop; elsewhere the holding torque of
+    the sample's setpoint plus a PD correction, clipped to the limit.
+    """
     n = len(targets)
-    th, q = float(scenario.initial_euler[1]), float(scenario.initial_omega[1])
-    seq = np.empty(n)
-    opt = {}
+    h = m.h
+    fixed = np.full(n, np.nan)
     for w, u in zip(windows, controls):
-        for i, k in enumerate(range(w.first, w.first + len(u))):
-            opt[k] = u[i]
+        fixed[w.first:w.first + len(u)] = u
+    th, q = x_init
+    ise = itse = e_max = 0.0
+    seq = np.empty(n)
     for k in range(n):
-        if k in opt:
-            u = opt[k]
-        else:
-            td = targets[min(k + 1, n - 1)]
-            u = _hold_torque(m, td, dist[k]) + _HOLD_KP * (td - th) - _HOLD_KD * q
-            u = min(max(u, -limit), limit)
+        e = targets[k] - th
+        e_max = max(e_max, abs(e))
+        e = abs((e + math.pi) % (2.0 * math.pi) - math.pi)
+        ise += e * e * h
+        itse += k * h * e * e * h
+        u = fixed[k]
+        if u != u:                            # NaN: not in a window
+            td = targets[k]                   # the setpoint a causal controller sees at t_k
+            hold = _hold_torque(m, td, dist[k])
+            if abs(th - td) < _AT_REST and abs(q) < _AT_REST and abs(hold) <= limit:
+                seq[k] = hold                 # at rest at the setpoint: stays there
+                continue
+            u = min(max(hold + _HOLD_KP * (td - th) - _HOLD_KD * q, -limit), limit)
         seq[k] = u
         th, q = _advance(m, th, q, u + dist[k])
-    return seq
+    return ise, itse, e_max, seq
 
 
-def _rect_costs(m: _Pitch, scenario: Scenario, seq: np.ndarray, targets: np.ndarray, dist: np.ndarray
-                ) -> Tuple[float, float, np.ndarray]:
-    th, q = float(scenario.initial_euler[1]), float(scenario.initial_omega[1])
-    ths = np.empty(len(targets))
-    for k in range(len(targets)):
-        ths[k] = th
-        th, q = _advance(m, th, q, seq[k] + dist[k])
-    e = np.abs(np.remainder(targets - ths + math.pi, 2.0 * math.pi) - math.pi)
-    t = scenario.step * np.arange(len(targets))
-    h = scenario.step
-    return float(np.sum(e * e) * h), float(np.sum(t * e * e) * h), targets - ths
+def _coarse_guess(scenario: Scenario, plant: PlantParams, preview: bool
+                  ) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+    """ISE- and ITSE-optimal torques of the scenario on a grid of about COARSE_STEP, expanded
+    to the scenario's grid (None when the grid is not finer or no coarse grid fits)."""
+    h, n = scenario.step, scenario.steps
+    ratio = int(COARSE_STEP / h + 1e-9)
+    if ratio < 2:
+        return None
+    try:
+        cf = actuator_floor(replace(scenario, step=ratio * h), plant, preview)
+    except (ValueError, RuntimeError):
+        return None
+
+    def expand(seq: Sequence[float]) -> np.ndarray:
+        u = np.repeat(np.asarray(seq, dtype=float), ratio)[:n]
+        return np.concatenate([u, np.full(n - len(u), u[-1] if len(u) else 0.0)])
+
+    return expand(cf.torque), expand(cf.torque_itse)
 
 
 # --------------------------------------------------------------------------- public API
 
 @lru_cache(maxsize=64)
-def actuator_floor(scenario: Scenario, plant: PlantParams = PlantParams()) -> Floor:
+def actuator_floor(scenario: Scenario, plant: PlantParams = PlantParams(), preview: bool = False) -> Floor:
     """The actuator floor of ``scenario``: minimum ISE and ITSE of the pitch-only problem.
 
-    See the module docstring for the problem, its assumptions and why the result is a lower
-    bound. Deterministic; cached on the (frozen) arguments.
+    ``preview=False`` (default): setpoint changes are not known in advance (the vehicle is at
+    rest at the previous setpoint when a change becomes visible); ``preview=True``: the
+    unrestricted whole-horizon minimum. See the module docstring for the problem, the
+    assumptions and why the result is a lower bound. Deterministic; cached on the arguments.
     """
     _check_pitch_only(scenario)
     plant.validate()
     m = _pitch_model(scenario, plant)
-    h, n_samples, limit = scenario.step, scenario.steps, scenario.torque_limit
-    times = h * np.arange(n_samples)
+    h, n, limit = scenario.step, scenario.steps, scenario.torque_limit
+    times = h * np.arange(n)
     targets = np.array([scenario.setpoint(t)[0] for t in times])
     dist = np.array([scenario.disturbance(t)[1] for t in times])
-    dist_max = float(np.max(np.abs(dist))) if n_samples else 0.0
-    q_max = max(_rate_bound(plant, limit, dist_max), abs(float(scenario.initial_omega[1])))
     x_init = (float(scenario.initial_euler[1]), float(scenario.initial_omega[1]))
+    q_max = max(_rate_bound(plant, limit, float(np.max(np.abs(dist)))), abs(x_init[1]))
 
-    # Time-optimal manoeuvre per setpoint change (from rest at the previous setpoint).
-    changes = [0] + [k for k in range(1, n_samples) if targets[k] != targets[k - 1]]
+    # Time-optimal manoeuvre of every setpoint change, from rest at the previous setpoint.
+    changes = [0] + [k for k in range(1, n) if targets[k] != targets[k - 1]]
+    starts = [x_init] + [(float(targets[c - 1]), 0.0) for c in changes[1:]]
     bang: List[Tuple[float, float]] = []
-    lengths: List[int] = []
-    for j, c in enumerate(changes):
-        start = x_init if j == 0 else (float(targets[c - 1]), 0.0)
+    for c, x0 in zip(changes, starts):
         try:
-            ts, tf = _bang_bang(m, start, float(targets[c]), limit)
+            bang.append(_bang_bang(m, x0, float(targets[c]), limit))
         except ValueError:
-            ts, tf = 0.0, 0.0
-        bang.append((ts, tf))
-        lengths.append(int(math.ceil((SETTLE + 3.0 * tf) / h)))
-    windows = _windows(scenario, targets, lengths)
+            bang.append((0.0, 0.0))
+    lengths = [int(math.ceil((tf + SETTLE) / h)) for _, tf in bang]
+    ahead = [int(math.ceil((0.5 * tf + SETTLE) / h)) for _, tf in bang]
+    windows = _windows(changes, lengths, ahead, n, preview)
+    coarse = _coarse_guess(scenario, plant, preview)
 
     manoeuvres: List[Manoeuvre] = []
-    ise_controls: List[np.ndarray] = []
-    itse_controls: List[np.ndarray] = []
+    ise_u: List[np.ndarray] = []
+    itse_u: List[np.ndarray] = []
+    bang_u: List[np.ndarray] = []
     ise_lb = itse_lb = 0.0
-    bang_controls: List[np.ndarray] = []
     for w in windows:
-        idx = np.arange(w.first, w.stop)
-        tgt, dst = targets[idx], dist[idx[:-1]]
-        # Initial guess: hold, then the bang-bang manoeuvre of every change inside the window.
-        x0 = x_init if not w.free_start else (float(targets[w.first]), 0.0)
-        u_init = np.array([_hold_torque(m, tgt[min(i + 1, len(tgt) - 1)], dst[i]) for i in range(len(dst))])
-        sw = ar = 0.0
-        for j, c in enumerate(changes):
-            if w.first <= c < w.stop:
-                ts, tf = bang[j]
-                sign = 1.0 if targets[c] >= (x_init[0] if j == 0 else targets[c - 1]) else -1.0
-                prof, cover = _zoh_profile((w.first - c) * h, h, len(dst), ts, tf, sign, limit)
-                u_init = prof + (1.0 - cover) * u_init
-                sw, ar = c * h + ts, c * h + tf
+        tgt, dst = targets[w.first:w.stop], dist[w.first:w.stop - 1]
+        x0 = x_init if w.start_state == "initial" else (float(targets[w.first - 1]), 0.0)
+        # Initial guess: holding torque, and the bang-bang manoeuvre of every change inside.
+        u_init = np.array([_hold_torque(m, tgt[i], dst[i]) for i in range(len(dst))])
+        for j in w.changes:
+            c, (ts, tf) = changes[j], bang[j]
+            sign = 1.0 if targets[c] >= starts[j][0] else -1.0
+            prof, cover = _zoh_profile((w.first - c) * h, h, len(dst), ts, tf, sign, limit)
+            u_init = prof + (1.0 - cover) * u_init
         u_init = np.clip(u_init, -limit, limit)
-        bang_controls.append(u_init)
-        c_bang = _window_cost(m, x0, u_init, dst, tgt, np.full(len(tgt), h))[0]
-        c_ise, u_ise, x_ise, nit = _solve_window(m, w, x0, u_init, dst, tgt, np.full(len(tgt), h),
-                                                 limit, q_max)
-        c_itse, u_itse, _, _ = _solve_window(m, w, x0, u_ise, dst, tgt, h * times[idx], limit, q_max)
+        w_ise = np.full(len(tgt), h)
+        w_itse = h * times[w.first:w.stop]
+        c_bang = _window_cost(m, x0, u_init, dst, tgt, w_ise)[0]
+        free = w.start_state == "free"
+        g_ise = u_init if coarse is None else coarse[0][w.first:w.stop - 1]
+        c_ise, u_ise, x_ise, it, kkt = _solve_window(m, free, x0, g_ise, dst, tgt, w_ise, limit, q_max)
+        c_itse, u_itse, x_itse, _, _ = _solve_window(m, free, x_ise, u_ise, dst, tgt, w_itse, limit, q_max)
         ise_lb += c_ise
         itse_lb += c_itse
-        ise_controls.append(u_ise)
-        itse_controls.append(u_itse)
+        if free:
+            # The feasible sequence reaches the window at rest: its torques are the fixed-start
+            # optimum (the free-start one may sit at another start state of (nearly) equal cost).
+            u_ise = _solve_window(m, False, x0, u_ise, dst, tgt, w_ise, limit, q_max)[1]
+            u_itse = _solve_window(m, False, x0, u_itse, dst, tgt, w_itse, limit, q_max)[1]
+        ise_u.append(u_ise)
+        itse_u.append(u_itse)
+        bang_u.append(u_init)
+        ts, tf = bang[w.changes[-1]]
+        c_last = changes[w.changes[-1]] * h
         manoeuvres.append(Manoeuvre(start=w.first * h, stop=w.stop * h, theta_from=x_ise[0],
-                                    theta_to=float(targets[w.stop - 1]), free_start=w.free_start,
-                                    ise=c_ise, itse=c_itse, bang_bang_switch=sw, bang_bang_arrival=ar,
-                                    bang_bang_ise=c_bang, iterations=nit))
+                                    theta_to=float(tgt[-1]), start_state=w.start_state, ise=c_ise,
+                                    itse=c_itse, bang_bang_switch=c_last + ts, bang_bang_arrival=c_last + tf,
+                                    bang_bang_ise=c_bang, iterations=it, kkt=kkt))
 
-    seq_ise = _feasible_sequence(m, scenario, windows, ise_controls, targets, dist, limit)
-    seq_itse = _feasible_sequence(m, scenario, windows, itse_controls, targets, dist, limit)
-    seq_bang = _feasible_sequence(m, scenario, windows, bang_controls, targets, dist, limit)
-    ise_up, _, err = _rect_costs(m, scenario, seq_ise, targets, dist)
-    _, itse_up, err_itse = _rect_costs(m, scenario, seq_itse, targets, dist)
-    bang_ise = _rect_costs(m, scenario, seq_bang, targets, dist)[0]
-    if n_samples and max(np.max(np.abs(err)), np.max(np.abs(err_itse))) >= math.pi:
-        raise RuntimeError("actuator floor: the optimum leaves the short way round (|e| >= pi)")
-    e0 = abs(float(targets[0]) - x_init[0]) if n_samples else 0.0
-    return Floor(ise=ise_lb, itse=itse_lb, method=METHOD,
+    ise_up, _, e_max, seq = _feasible_cost(m, x_init, windows, ise_u, targets, dist, limit)
+    _, itse_up, e_max2, seq_itse = _feasible_cost(m, x_init, windows, itse_u, targets, dist, limit)
+    bang_ise = _feasible_cost(m, x_init, windows, bang_u, targets, dist, limit)[0]
+    if max(e_max, e_max2) >= math.pi:
+        raise RuntimeError("actuator floor: the pitch-only optimum is more than pi from the setpoint "
+                           "(the long way round); the bound assumes the short way")
+    d0 = float(targets[0]) - x_init[0]
+    e0 = abs((d0 + math.pi) % (2.0 * math.pi) - math.pi)
+    return Floor(ise=ise_lb, itse=itse_lb, method=_method(preview), preview=preview,
                  ise_trapezoid=max(0.0, ise_lb - 0.5 * h * e0 * e0), itse_trapezoid=itse_lb,
                  ise_upper=ise_up, itse_upper=itse_up, bang_bang_ise=bang_ise, step=h,
-                 torque_limit=limit, manoeuvres=tuple(manoeuvres),
-                 torque=tuple(float(u) for u in seq_ise))
+                 torque_limit=limit, manoeuvres=tuple(manoeuvres), torque=tuple(seq.tolist()),
+                 torque_itse=tuple(seq_itse.tolist()))
 
 
 def floor_ratio(ise: float, floor: Floor, rule: str = "rectangle") -> float:
     """``ise / floor``: how many times the actuator floor a controller's ISE is (>= 1 up to tolerance).
 
-    ``rule`` names the quadrature ``ise`` was measured with: "rectangle" (the floor's own, default)
-    or "trapezoid" (``runner.metrics``); inf when the floor is 0 and ``ise`` > 0.
+    ``rule`` names the quadrature ``ise`` was measured with: "rectangle" (the floor's own,
+    default) or "trapezoid" (``runner.metrics``). inf when the floor is 0 and ``ise`` > 0.
     """
     if rule == "rectangle":
         ref = floor.ise
