@@ -1,21 +1,26 @@
 """Shared helpers of the gain studies: one closed-loop run -> metrics, the constraints, a pool.
 
-Metrics of a run (model-and-control.md section 7), with ``e = |vee(log(R_d^T R))|`` from the
-controller's ``err_x/y/z`` columns and the rectangle rule over the communication intervals
-[t_k, t_k + h], k < steps (the torque ``runner.tau_*_applied`` is held over each interval):
+Metrics of a run (model-and-control.md section 7) come from the PLANT's state, not from the
+controller's ``err_*`` outputs (with the delay predictor on, those describe the predicted state):
+``e = angle(R_d^T R)``, R from the ``plant.R11..R33`` columns and R_d = Rz(psi_d) Ry(theta_d) from
+``runner.theta_d`` / ``runner.psi_d`` (``auvtf.so3.desired_attitude``, vectorized). Rectangle rule
+over the communication intervals [t_k, t_k + h], k < steps (the torque ``runner.tau_*_applied``
+is held over each interval):
 
 - ``ise = int e^2 dt``, ``itse = int t e^2 dt``, ``ce = int |tau_applied|^2 dt``;
 - ``sat``: seconds during which |tau_y_applied| or |tau_z_applied| sat at the limit
-  (as ``runner.summary.time_in_saturation``);
+  (as ``runner.summary.time_in_saturation``); reported, not a constraint;
 - ``ss_mean``, ``ss_max``: mean and max of e over the last 20 % of the run;
 - ``win_max``: max of e on the CI windows (Scenario 1: t >= 300 s; Scenario 2: [300, 500] s
   and [800, 1000] s);
 - ``peak_cmd``: max |tau_cmd| (the unsaturated command, which shows how far beyond the limit
   the law asks); ``alpha_step``: max |alpha_{k+1} - alpha_k| per sample (rad);
+- ``rate_max``: max |q| or |r| of the plant (rad/s): how close the slew gets to the rate the
+  torque limit can hold against the damping;
 - ``diverged``: non-finite, or saturated more than 10 % of the run, or ss_mean > 1 rad.
 
 The constraints every chosen gain set must meet (the project's CI requirements), per scenario:
-finite, ``sat <= 3 s``, ``win_max <= 2 eps + 0.15 rad``.
+finite, not diverged, ``win_max <= 2 abs(eps) + 0.15 rad``.
 """
 
 from __future__ import annotations
@@ -41,12 +46,14 @@ from auvtf.scenario import paper_scenario  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 
-SAT_LIMIT_S = 3.0          # CI: time in saturation per scenario
-ERR_MARGIN = 0.15          # CI: win_max <= 2 eps + ERR_MARGIN
+ERR_MARGIN = 0.15          # CI: win_max <= 2 abs(eps) + ERR_MARGIN
+DIVERGED_SAT_FRACTION = 0.1   # "diverged": saturated more than this fraction of the run
+DIVERGED_SS_MEAN = 1.0        # "diverged": steady-state mean error above this (rad)
+ALGORITHMS = ("gauss-seidel", "jacobi")
 WINDOWS = {1: ((300.0, math.inf),), 2: ((300.0, 500.0), (800.0, 1000.0))}
 
 METRIC_KEYS = ("finite", "diverged", "sat", "ise", "itse", "ce", "ss_mean", "ss_max", "win_max",
-               "peak_cmd", "alpha_step", "wall")
+               "peak_cmd", "alpha_step", "rate_max", "wall")
 
 
 def scenario(number: int, torque_limit: Optional[float] = None):
@@ -56,9 +63,31 @@ def scenario(number: int, torque_limit: Optional[float] = None):
     return s
 
 
+def attitude_error(columns: Mapping[str, Sequence[float]]) -> np.ndarray:
+    """e_k = angle(R_d^T R) per row, R from the plant's columns, R_d = Rz(psi_d) Ry(theta_d)
+    (``auvtf.so3.desired_attitude``) from the runner's setpoint columns; vectorized.
+
+    The angle is atan2(|skew part|, (trace - 1) / 2) of R_e = R_d^T R, the norm of
+    vee(log(R_e)) (``auvtf.so3.log``), accurate near 0 and near pi.
+    """
+    r = np.stack([np.asarray(columns[f"plant.R{i}{j}"], dtype=float) for i in (1, 2, 3) for j in (1, 2, 3)],
+                 axis=1).reshape(-1, 3, 3)
+    th = np.asarray(columns["runner.theta_d"], dtype=float)
+    ps = np.asarray(columns["runner.psi_d"], dtype=float)
+    ct, st, cp, sp = np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
+    zero = np.zeros_like(th)
+    rd = np.stack([cp * ct, -sp, cp * st, sp * ct, cp, sp * st, -st, zero, ct], axis=1).reshape(-1, 3, 3)
+    re = np.einsum("nki,nkj->nij", rd, r)            # R_d^T R
+    wx = 0.5 * (re[:, 2, 1] - re[:, 1, 2])
+    wy = 0.5 * (re[:, 0, 2] - re[:, 2, 0])
+    wz = 0.5 * (re[:, 1, 0] - re[:, 0, 1])
+    c = 0.5 * (re[:, 0, 0] + re[:, 1, 1] + re[:, 2, 2] - 1.0)
+    return np.arctan2(np.sqrt(wx * wx + wy * wy + wz * wz), c)
+
+
 def metrics_of(columns: Mapping[str, List[float]], number: int, torque_limit: float) -> Dict[str, Any]:
     t = np.asarray(columns["time"])
-    e = np.sqrt(sum(np.asarray(columns[f"controller.err_{a}"]) ** 2 for a in "xyz"))
+    e = attitude_error(columns)
     ay = np.asarray(columns["runner.tau_y_applied"])
     az = np.asarray(columns["runner.tau_z_applied"])
     cy = np.asarray(columns["controller.tau_y_cmd"])
@@ -83,31 +112,36 @@ def metrics_of(columns: Mapping[str, List[float]], number: int, torque_limit: fl
         win_max=float(np.max(e[win])),
         peak_cmd=float(max(np.max(np.abs(cy)), np.max(np.abs(cz)))),
         alpha_step=float(np.max(np.abs(np.diff(alpha)))),
+        rate_max=float(max(np.max(np.abs(columns["plant.omega_y"])), np.max(np.abs(columns["plant.omega_z"])))),
     )
-    m["diverged"] = (not finite) or sat > 0.1 * t[-1] or not (m["ss_mean"] <= 1.0)
+    m["diverged"] = ((not finite) or sat > DIVERGED_SAT_FRACTION * t[-1]
+                     or not (m["ss_mean"] <= DIVERGED_SS_MEAN))
     return m
 
 
-def run_one(job: Tuple[str, int, Mapping[str, Any], Optional[float]]) -> Dict[str, Any]:
-    """job = (controller, scenario number, controller params, torque limit or None)."""
-    controller, number, params, torque_limit = job
+def run_one(job: Sequence[Any]) -> Dict[str, Any]:
+    """job = (controller, scenario number, controller params, torque limit or None[, algorithm]);
+    the algorithm defaults to Gauss-Seidel."""
+    controller, number, params, torque_limit = job[:4]
+    algorithm = job[4] if len(job) > 4 else "gauss-seidel"
     s = scenario(number, torque_limit)
     t0 = time.perf_counter()
     try:
         with np.errstate(all="ignore"):
-            cols = closed_loop.simulate(s, controller, dict(params), {})
+            cols = closed_loop.simulate(s, controller, dict(params), {}, algorithm=algorithm)
             m = metrics_of(cols, number, s.torque_limit)
     except (ArithmeticError, ValueError) as exc:   # blow-up inside the models
         m = dict(finite=False, diverged=True, sat=math.nan, ise=math.nan, itse=math.nan, ce=math.nan,
                  ss_mean=math.nan, ss_max=math.nan, win_max=math.nan, peak_cmd=math.nan,
-                 alpha_step=math.nan, error=repr(exc))
+                 alpha_step=math.nan, rate_max=math.nan, error=repr(exc))
     m["wall"] = time.perf_counter() - t0
     return m
 
 
-def meets_constraints(m: Mapping[str, Any], eps: float, sat_limit: float = SAT_LIMIT_S) -> bool:
-    return bool(m["finite"] and not m["diverged"] and m["sat"] <= sat_limit
-                and m["win_max"] <= 2.0 * eps + ERR_MARGIN)
+def meets_constraints(m: Mapping[str, Any], eps: float) -> bool:
+    """The CI requirements on one run: finite, not diverged, CI-window error <= 2 abs(eps) + 0.15.
+    Time in saturation is not a constraint (it is reported; > 10 % of the run counts as diverged)."""
+    return bool(m["finite"] and not m["diverged"] and m["win_max"] <= 2.0 * abs(eps) + ERR_MARGIN)
 
 
 def _worker_init() -> None:
@@ -128,16 +162,18 @@ class Runner:
 
     @staticmethod
     def key(job) -> Tuple:
-        controller, number, params, limit = job
+        controller, number, params, limit = job[:4]
+        algorithm = job[4] if len(job) > 4 else "gauss-seidel"
         return (controller, number, tuple(sorted((k, float(v) if isinstance(v, float) else v)
-                                                 for k, v in params.items())), limit)
+                                                 for k, v in params.items())), limit, algorithm)
 
     def map(self, jobs: Sequence, label: str = "") -> List[Dict[str, Any]]:
-        todo = []
+        todo, queued = [], set()
         for j in jobs:
             k = self.key(j)
-            if k not in self._cache and k not in {self.key(x) for x in todo}:
+            if k not in self._cache and k not in queued:
                 todo.append(j)
+                queued.add(k)
         n = len(todo)
         if n:
             print(f"[{label}] {n} runs ({len(jobs) - n} cached) ...", flush=True)

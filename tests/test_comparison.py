@@ -13,7 +13,7 @@ from auvtf.transverse import quaternion_signal
 
 
 def test_comparison1_first_command_is_the_documented_law():
-    prm = Comparison1Params()
+    prm = Comparison1Params(rate_command_limit=0.0)         # the law without the rate limit
     c = QuatTransverseController(prm)
     r = so3.from_euler_zyx(0.0, 0.3, -0.2)
     omega = (0.0, 0.05, -0.02)
@@ -28,6 +28,21 @@ def test_comparison1_first_command_is_the_documented_law():
     u = np.array([c.omega_c[0], c.omega_c[1], c.alpha_dot])
     k1 = np.diag([prm.K1_rates, prm.K1_rates, prm.K1_alpha])
     assert np.allclose(e @ u, -k1 @ v, atol=1e-12)
+
+
+def test_rate_command_limit_scales_the_whole_kinematic_command():
+    """Beyond the limit u = [omega_c, alpha_dot] is scaled by one factor: the largest commanded
+    rate equals the limit and E u keeps the law's direction -K1 v_R."""
+    r = so3.from_euler_zyx(0.0, 0.3, -0.2)
+    free = QuatTransverseController(Comparison1Params(rate_command_limit=0.0))
+    free.step(0.0, r, (0.0, 0.05, -0.02), math.pi / 2, 0.0, (0.0, 0.0))
+    u_free = np.array([free.omega_c[0], free.omega_c[1], free.alpha_dot])
+    limit = 0.5 * float(np.max(np.abs(u_free[:2])))
+    c = QuatTransverseController(Comparison1Params(rate_command_limit=limit))
+    c.step(0.0, r, (0.0, 0.05, -0.02), math.pi / 2, 0.0, (0.0, 0.0))
+    u = np.array([c.omega_c[0], c.omega_c[1], c.alpha_dot])
+    assert float(np.max(np.abs(u[:2]))) == pytest.approx(limit, rel=1e-12)
+    np.testing.assert_allclose(u, 0.5 * u_free, rtol=1e-12)
 
 
 def test_observer_estimates_a_constant_disturbance_at_rate_L():

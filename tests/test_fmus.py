@@ -187,6 +187,9 @@ def test_non_finite_input_is_an_error_naming_the_variable(fmus, bad):
     ("TransverseFuzzyController", {"eps": 0.0}, "invalid parameter eps = 0"),
     ("QuatTransverseController", {"eps": 7.0}, "invalid parameter eps = 7"),
     ("ObserverAuxController", {"L": -1.0}, "invalid parameter L = -1"),
+    ("TransverseFuzzyController", {"delay_steps": -1}, "invalid parameter delay_steps = -1"),
+    ("QuatTransverseController", {"eps_sign": "up"}, "invalid parameter eps_sign = 'up'"),
+    ("ObserverAuxController", {"delay_steps": 101}, "invalid parameter delay_steps = 101"),
     ("AuvPlant", {"roll_mode": "spinning"}, "invalid parameter roll_mode = 'spinning'"),
     ("AuvPlant", {"max_internal_step": 0.0}, "invalid parameter max_internal_step = 0"),
 ])

@@ -226,6 +226,9 @@ def test_unknown_parameter_in_file(tmp_path):
     ("controller.fls_seed=2.5", "expected an integer"),
     ("controller.eps", "expected NAME=VALUE"),
     ("controller.eps=-1", "invalid parameter eps"),
+    ("controller.delay_steps=-1", "invalid parameter delay_steps"),
+    ("controller.delay_steps=1.5", "expected an integer"),
+    ("controller.eps_sign=up", "invalid parameter eps_sign"),
 ])
 def test_bad_set(tmp_path, assignment, part):
     proc = runner("run", "scenario1", "--set", assignment, "--no-build",

@@ -28,7 +28,8 @@ Comparison 2 (ref. [23] style, disturbance observer + classic auxiliary system):
     inside the dead zone (``chi_dot = -K_chi chi + dtau``); ``"freeze"`` is the literal reading.
 
 Across a sample: s is linear with omega and tau_applied held, advanced exactly; chi takes
-``substeps`` forward-Euler steps (it moves only while saturated).
+``substeps`` exponential-Euler steps, its decay rate held per sub-step (it moves only while
+saturated; forward Euler went unstable under a stuck actuator at the tuned K_chi).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ import math
 from dataclasses import dataclass
 from typing import Tuple
 
-from .controller import SampledAttitudeController, SharedControllerParams, validate_controller_params
+from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .plant import PlantParams, hydro_moments
 from .signals import Signal, Vec2, param
 from .so3 import Mat3, Vec3
@@ -63,13 +64,11 @@ class Comparison1Params(SharedControllerParams):
     """Gains of Comparison 1: model-and-control.md section 6, retuned by the same gain study as
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
 
-    eps_sign: str = param("positive", "", "sign of eps: 'positive' (default: the reconstruction uses a "
-                          "fixed eps), 'negative', or 'rule' (eq. 19 of the proposed controller)")
 
-    K1_rates: float = param(0.21, "1/s", "kinematic gain on v_R, rate components (K1[0,0], K1[1,1])")
-    K1_alpha: float = param(0.07, "1/s", "kinematic gain on v_R, alpha component (K1[2,2])")
-    K2_y: float = param(37.2, "N.m.s", "pitch rate-error gain K2[0,0]")
-    K2_z: float = param(35.25, "N.m.s", "yaw rate-error gain K2[1,1]")
+    K1_rates: float = param(0.84, "1/s", "kinematic gain on v_R, rate components (K1[0,0], K1[1,1])")
+    K1_alpha: float = param(1.12, "1/s", "kinematic gain on v_R, alpha component (K1[2,2])")
+    K2_y: float = param(74.4, "N.m.s", "pitch rate-error gain K2[0,0]")
+    K2_z: float = param(70.5, "N.m.s", "yaw rate-error gain K2[1,1]")
 
     def validate(self) -> None:
         validate_controller_params(self, ("K1_rates", "K1_alpha", "K2_y", "K2_z", "J0_y", "J0_z"))
@@ -117,16 +116,15 @@ class Comparison2Params(SharedControllerParams):
     """Gains of Comparison 2: model-and-control.md section 6, retuned by the same gain study as
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
 
-    eps_sign: str = param("positive", "", "sign of eps: 'positive' (default: the reconstruction uses a "
-                          "fixed eps), 'negative', or 'rule' (eq. 19 of the proposed controller)")
 
-    K1_rates: float = param(0.21, "1/s", "kinematic gain on v_R, rate components")
-    K1_alpha: float = param(0.28, "1/s", "kinematic gain on v_R, alpha component")
-    K_w: float = param(2.5, "N.m.s", "rate-error gain K_w (times I)")
-    L: float = param(2.0, "1/s", "disturbance observer gain L (times I)")
-    K_chi: float = param(2.0, "1/s", "auxiliary system decay K_chi (times I)")
+    K1_rates: float = param(0.294, "1/s", "kinematic gain on v_R, rate components")
+    K1_alpha: float = param(0.392, "1/s", "kinematic gain on v_R, alpha component")
+    K_w: float = param(10.0, "N.m.s", "rate-error gain K_w (times I)")
+    L: float = param(8.0, "1/s", "disturbance observer gain L (times I)")
+    K_chi: float = param(8.0, "1/s", "auxiliary system decay K_chi (times I)")
     sigma: float = param(1e-3, "1", "auxiliary system dead-zone radius sigma")
     chi_deadzone: str = param("input", "", "inside |chi| < sigma: 'input' (chi_dot = -K_chi chi + dtau) or 'freeze'")
+    rate_filter_time: float = param(0.2, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
     dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated")
 
     def validate(self) -> None:
@@ -183,7 +181,10 @@ class ObserverAuxController(SampledAttitudeController):
                 k = prm.K_chi
             else:
                 break
-            xy, xz = xy + dt * (-k * xy + dtau[0]), xz + dt * (-k * xz + dtau[1])
+            # chi_dot = -k chi + dtau with k held over the sub-step: exponential Euler (forward
+            # Euler blew chi up under a stuck actuator once k dt > 2).
+            decay, gain = held_rate_step(k, dt)
+            xy, xz = decay * xy + gain * dtau[0], decay * xz + gain * dtau[1]
         self.chi = (xy, xz)
 
     def _inner_command(self, rotation: Mat3, omega: Vec3) -> Vec2:

@@ -143,6 +143,16 @@ def validate_controller_params(params: Any, positive: Tuple[str, ...],
         check_range(name, getattr(params, name), 0.0, low_open=False)
 
 
+def held_rate_step(k: float, dt: float) -> Tuple[float, float]:
+    """(decay, gain) of the exact solution of x_dot = -k x + u over dt with k and u held:
+    x <- decay x + gain u (exponential Euler). The auxiliary systems use it where their decay
+    rate k grows with a singular term: forward Euler is unstable there once k dt > 2, which a
+    long saturation (a stuck actuator) reaches."""
+    kdt = k * dt
+    decay = math.exp(-kdt)
+    return decay, (dt if abs(kdt) < 1e-12 else (1.0 - decay) / k)
+
+
 def initial_eps_sign(mode: str) -> int:
     """The sign of eps before the first setpoint: the fixed one, or eq. (19)'s for a climb."""
     return 1 if mode == "positive" else -1

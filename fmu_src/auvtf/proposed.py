@@ -31,7 +31,7 @@ import random
 from dataclasses import dataclass
 from typing import Tuple
 
-from .controller import SampledAttitudeController, SharedControllerParams, validate_controller_params
+from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .it2fls import EULER_PARTITION, GRAVITY_PARTITION, INPUT_SETS, IntervalType2Fls
 from .signals import Signal, Vec2, check_range, param
 from .so3 import Mat3, Vec3, euler_zyx
@@ -48,8 +48,8 @@ class ProposedParams(SharedControllerParams):
     its sign rule, alpha, J0, the delay predictor) are ``SharedControllerParams``'.
     """
 
-    k1: float = param(0.5, "1/s", "kinematic gain: rho decays as exp(-k1 t)")
-    k3: float = param(60.0, "N.m.s", "rate-error feedback gain k3 (times I)")
+    k1: float = param(0.7, "1/s", "kinematic gain: rho decays as exp(-k1 t)")
+    k3: float = param(84.0, "N.m.s", "rate-error feedback gain k3 (times I)")
     A1: float = param(2.0, "1/s", "robust-term filter pole A1 (times I)")
     B: float = param(1.0, "1", "robust-term input and output gain B (times I)")
     Gamma: float = param(1.0, "1", "IT2-FLS adaptation gain Gamma")
@@ -148,12 +148,8 @@ class TransverseFuzzyController(SampledAttitudeController):
             if norm2 < prm.eps_lam * prm.eps_lam:
                 break
             # lambda_dot = -k lambda + e_w with k = K_lam + e_w^T dtau / |lambda|^2 held over the
-            # sub-step: its exact solution (exponential Euler). Forward Euler is unstable here once
-            # k dt > 2, which a long saturation (a stuck actuator) reaches.
-            k = prm.K_lam + coupling / norm2
-            kdt = k * dt
-            decay = math.exp(-kdt)
-            gain = dt if abs(kdt) < 1e-12 else (1.0 - decay) / k
+            # sub-step: its exact solution (exponential Euler).
+            decay, gain = held_rate_step(prm.K_lam + coupling / norm2, dt)
             ly, lz = decay * ly + gain * ey, decay * lz + gain * ez
         self.lam = (ly, lz)
 
