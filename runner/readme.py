@@ -6,7 +6,8 @@ made from ``DIR/metrics.json`` (written by ``python -m runner compare --out DIR`
 changes nothing and exits 1 if a block differs from what the results give.
 
 Blocks: ``results`` (the study under Gauss-Seidel: ISE with its ratio to the actuator floor,
-ITSE, CE, saturation, steady state) and ``coupling`` (the Jacobi-coupling runs beside them).
+ITSE, CE, saturation, steady state), ``coupling`` (the Jacobi-coupling runs beside them) and
+``gains`` (the defaults the FMUs ship, from the parameter dataclasses).
 """
 
 from __future__ import annotations
@@ -88,7 +89,31 @@ def coupling_table(doc: Mapping[str, Any]) -> str:
                    "steady e max (rad)", "saturated (s)"], _rows(doc, make))
 
 
-BLOCKS: Dict[str, Callable[[Mapping[str, Any]], str]] = {"results": results_table, "coupling": coupling_table}
+#: The parameters the gain study tunes, per controller (studies/gain_sweep.py), for the gain table.
+TUNED = {
+    "proposed": ("eps", "eps_sign", "k1", "k3", "A1", "B", "Gamma", "beta", "K_lam", "rate_filter_time"),
+    "comparison1": ("eps", "eps_sign", "K1_rates", "K1_alpha", "K2_y", "K2_z", "rate_filter_time"),
+    "comparison2": ("eps", "eps_sign", "K1_rates", "K1_alpha", "K_w", "L", "K_chi", "rate_filter_time"),
+}
+
+
+def gains_table(doc: Mapping[str, Any]) -> str:
+    """The defaults the FMUs ship (the code's parameter dataclasses), tuned and shared ones."""
+    from dataclasses import fields
+
+    from auvtf.registry import CONTROLLERS
+    rows = []
+    for controller, names in TUNED.items():
+        info = {f.name: f for f in fields(CONTROLLERS[controller].params)}
+        for i, name in enumerate(names + ("rate_command_limit", "delay_steps")):
+            f = info[name]
+            value = f.default if not isinstance(f.default, float) else _g(f.default, 6)
+            rows.append([LABELS[controller] if i == 0 else "", f"`{name}`", f"{value}", f.metadata["unit"] or "-"])
+    return _table(["controller", "parameter", "default", "unit"], rows)
+
+
+BLOCKS: Dict[str, Callable[[Mapping[str, Any]], str]] = {"results": results_table, "coupling": coupling_table,
+                                                          "gains": gains_table}
 
 
 def tables(results_dir: Path) -> Dict[str, str]:

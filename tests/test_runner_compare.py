@@ -54,9 +54,17 @@ def test_writes_metrics_figures_and_report(study):
     assert "Paper claims" in report and "Shortened runs" in report
     for stem in FIGURES:
         assert f"figures/scenario1_{stem}.png" in report
-    assert metrics
-    # The normalized table is printed, and its rows sum to 1 per indicator.
+    # The normalized indicators sum to 1 over the controllers, per scenario and indicator.
+    for scenario in ("scenario1", "scenario2"):
+        for indicator in ("ise", "itse", "ce"):
+            total = sum(metrics["normalized"][scenario][c][indicator] for c in CONTROLLERS)
+            assert total == pytest.approx(1.0, rel=1e-12)
     assert "normalized indicators" in proc.stdout
+    # The Jacobi-coupling runs are written beside the study, the floor and the coupling table reported.
+    for label in ("jacobi", "jacobi-direct", "jacobi-uncompensated", "jacobi-direct-uncompensated"):
+        assert (out / "coupling" / label / "scenario1" / "proposed.csv").is_file()
+    assert set(metrics["floor"]) == {"scenario1", "scenario2"} and all(v > 0 for v in metrics["floor"].values())
+    assert "Master coupling" in report and "Actuator floor" in report
 
 
 @pytest.mark.parametrize("under_file", [False, True])
@@ -74,3 +82,25 @@ def test_bad_set_is_exit_2(tmp_path):
     proc = compare("--out", str(tmp_path / "o"), "--stop-time", "1", "--set", "eps=0.2")
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_readme_tables_are_what_the_full_study_gives(tmp_path):
+    """The README's measured tables come from `compare`: run the whole study (both scenarios,
+    every controller, the Jacobi couplings) and check the README against it."""
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "full"
+    proc = compare("--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    check = subprocess.run([sys.executable, "-m", "runner", "readme", "--results", str(out), "--readme",
+                            str(root / "README.md"), "--check"], capture_output=True, text=True, timeout=120)
+    assert check.returncode == 0, check.stdout + check.stderr
+    # And the acceptance targets the README reports, from the same study.
+    doc = json.loads((out / "metrics.json").read_text())
+    for scenario in ("scenario1", "scenario2"):
+        proposed = doc["metrics"][scenario]["proposed"]
+        assert proposed["ise"] <= 1.5 * doc["floor"][scenario]
+        assert proposed["ss_error_max"] <= 0.05
+        for label in ("jacobi-direct", "jacobi"):
+            delayed = doc["coupling"][scenario][f"proposed/{label}"]
+            assert delayed["ss_error_max"] <= 0.06 and delayed["time_in_saturation"] <= 10.0
+            assert delayed["ise"] <= 1.3 * proposed["ise"]

@@ -35,6 +35,9 @@ text between
 
 <!-- begin: coupling -->
 <!-- end: coupling -->
+
+<!-- begin: gains -->
+<!-- end: gains -->
 """
 
 
@@ -60,7 +63,7 @@ def test_rewrite_replaces_only_the_blocks(tmp_path):
     t = tables(_write(tmp_path))
     out = rewrite(README, t)
     assert "stale" not in out and "text between" in out
-    assert out.count("<!-- begin: ") == 2 and t["results"] in out and t["coupling"] in out
+    assert out.count("<!-- begin: ") == 3 and t["results"] in out and t["coupling"] in out
     assert rewrite(out, t) == out                                                 # idempotent
 
 
@@ -98,5 +101,14 @@ def test_missing_results_is_exit_2_with_one_line(tmp_path):
 
 def test_the_projects_readme_has_every_block():
     text = (ROOT / "README.md").read_text()
-    for name in ("results", "coupling"):
+    for name in ("results", "coupling", "gains"):
         assert f"<!-- begin: {name} -->" in text and f"<!-- end: {name} -->" in text
+
+
+def test_gain_table_is_the_shipped_defaults(tmp_path):
+    from auvtf.comparison import Comparison1Params
+    from auvtf.proposed import ProposedParams
+    t = tables(_write(tmp_path))["gains"]
+    assert f"| `k1` | {ProposedParams().k1:g} | 1/s |" in t
+    assert f"| `K2_y` | {Comparison1Params().K2_y:g} | N.m.s |" in t
+    assert "| `eps_sign` | rule | - |" in t
