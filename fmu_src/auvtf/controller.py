@@ -204,7 +204,8 @@ class SampledAttitudeController(ABC):
         # the previous measured state (the predictor's nominal-model state).
         self._commands_before: Tuple[Vec2, ...] = (self.tau_cmd,) * d
         self._moment: Vec2 = (0.0, 0.0)
-        self._measured_prev: Optional[Tuple[float, ...]] = None
+        # (the rest state until the first step: the same shape always, for the FMU state's check)
+        self._measured_prev: Tuple[float, ...] = (1.0,) + (0.0,) * 9
         self.measured_omega: Vec3 = (0.0, 0.0, 0.0)
         #: (R, omega) the law acted on at the last step: the measurement, or its prediction.
         self.law_state: Tuple[Mat3, Vec3] = (so3.IDENTITY, (0.0, 0.0, 0.0))
@@ -283,7 +284,7 @@ class SampledAttitudeController(ABC):
         """Update the moment estimate from the interval just past, then predict the state at which
         the coming command acts (the measurement itself at the first step without h_next)."""
         state = predictor.state_of(rotation, omega)
-        if self._measured_prev is not None:
+        if h > 0.0:                         # not the first step: the interval just past is known
             self._moment = predictor.moment_estimate(self._moment, self._measured_prev, state, tau_applied, h)
         self._measured_prev = state
         if not h_ahead > 0.0:
