@@ -116,11 +116,12 @@ def test_time_must_increase():
 
 
 def test_substeps_converge_alpha_to_the_ode_solution():
-    """alpha over one sample with R held: more sub-steps approach the fine solution."""
+    """alpha over one sample with R held: more sub-steps approach the fine solution (of the
+    paper's law: the rate command limit makes the ODE non-smooth where it switches in)."""
     r = so3.from_euler_zyx(0.0, 0.7, 0.2)
     finals = []
     for n in (1, 4, 16, 256):
-        c = TransverseFuzzyController(ProposedParams(substeps=n))
+        c = TransverseFuzzyController(ProposedParams(substeps=n, rate_command_limit=0.0))
         c.step(0.0, r, W0, math.pi / 2, 0.0, (0.0, 0.0))
         c.step(0.1, r, W0, math.pi / 2, 0.0, c.tau_cmd)
         finals.append(c.alpha)

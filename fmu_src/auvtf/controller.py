@@ -244,13 +244,7 @@ class SampledAttitudeController(ABC):
         self.law_state = (rotation, omega)
         r_e = so3.matmul_tn(self._r_d, rotation)
         p, q, r = omega
-        u, self.rho, self.jac = self.kinematics.control(r_e, self.alpha, p, self._gain, self._error_of, self.rho)
-        lim = self._rate_command_limit
-        if lim > 0.0:
-            big = max(abs(u[0]), abs(u[1]))
-            if big > lim:
-                s = lim / big
-                u = (s * u[0], s * u[1], s * u[2])
+        u, self.rho, self.jac = self._kinematic_command(r_e, self.alpha, p, self.rho)
         omega_c = (u[0], u[1])
         self.alpha_dot = u[2]
         if h > 0.0:
@@ -328,10 +322,21 @@ class SampledAttitudeController(ABC):
         alpha = self.alpha + dt * self.alpha_dot
         rho = self.rho
         for _ in range(n - 1):
-            u, rho, _ = self.kinematics.control(self._r_e_prev, alpha, self._roll_rate_prev, self._gain,
-                                             self._error_of, rho)
+            u, rho, _ = self._kinematic_command(self._r_e_prev, alpha, self._roll_rate_prev, rho)
             alpha += dt * u[2]
         self.alpha = alpha
+
+    def _kinematic_command(self, r_e: Mat3, alpha: float, roll_rate: float, rho_prev: Vec3) -> Tuple[Vec3, Vec3, Mat3]:
+        """(u, rho, E): the kinematic law's u = [omega_y_c, omega_z_c, alpha_dot], scaled down as a
+        whole where a rate exceeds ``rate_command_limit`` (module docstring)."""
+        u, rho, jac = self.kinematics.control(r_e, alpha, roll_rate, self._gain, self._error_of, rho_prev)
+        lim = self._rate_command_limit
+        if lim > 0.0:
+            big = max(abs(u[0]), abs(u[1]))
+            if big > lim:
+                s = lim / big
+                u = (s * u[0], s * u[1], s * u[2])
+        return u, rho, jac
 
     # -- what each controller adds -----------------------------------------------------------
 
