@@ -19,13 +19,13 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping
 
 from .errors import UsageError
+from .report import label
 
 __all__ = ["BLOCKS", "tables", "rewrite", "SCENARIO_TITLES"]
 
 #: How the paper scenarios are titled in the README tables.
 SCENARIO_TITLES = {"scenario1": "1 (theta_d = 90 deg, 800 s)",
                    "scenario2": "2 (+75 deg, then -75 deg at 500 s)"}
-LABELS = {"proposed": "proposed", "comparison1": "comparison 1", "comparison2": "comparison 2"}
 _MARK = re.compile(r"(<!-- begin: (?P<name>[a-z_]+) -->\n)(?P<body>.*?)(<!-- end: (?P=name) -->)", re.S)
 
 
@@ -62,7 +62,7 @@ def results_table(doc: Mapping[str, Any]) -> str:
     def make(scenario: str, controller: str, m: Mapping[str, Any]) -> List[List[str]]:
         floor = floors.get(scenario)
         ratio = m["ise"] / floor if floor else None
-        return [[LABELS.get(controller, controller), _g(m["ise"]), _g(ratio), _g(m["itse"], 4), _g(m["ce"], 4),
+        return [[label(controller), _g(m["ise"]), _g(ratio), _g(m["itse"], 4), _g(m["ce"], 4),
                  _g(m["time_in_saturation"], 2), f"{_g(m['ss_error_mean'], 2)} / {_g(m['ss_error_max'], 2)}"]]
     rows = _rows(doc, make)
     for scenario, floor in floors.items():
@@ -79,10 +79,10 @@ def coupling_table(doc: Mapping[str, Any]) -> str:
     def make(scenario: str, controller: str, m: Mapping[str, Any]) -> List[List[str]]:
         out = []
         for key, c in coupling.get(scenario, {}).items():
-            who, _, label = key.partition("/")
+            who, _, coupling_name = key.partition("/")
             if who != controller:
                 continue
-            out.append([LABELS.get(controller, controller), f"`{label}`", _g(c["ise"]), _g(c["ise"] / m["ise"]),
+            out.append([label(controller), f"`{coupling_name}`", _g(c["ise"]), _g(c["ise"] / m["ise"]),
                         _g(c["ss_error_max"], 2), _g(c["time_in_saturation"], 2)])
         return out
     return _table(["scenario", "controller", "coupling", "ISE (rad^2 s)", "ISE / Gauss-Seidel ISE",
@@ -108,7 +108,7 @@ def gains_table(doc: Mapping[str, Any]) -> str:
         for i, name in enumerate(names + ("rate_command_limit", "delay_steps")):
             f = info[name]
             value = f.default if not isinstance(f.default, float) else _g(f.default, 6)
-            rows.append([LABELS[controller] if i == 0 else "", f"`{name}`", f"{value}", f.metadata["unit"] or "-"])
+            rows.append([label(controller) if i == 0 else "", f"`{name}`", f"{value}", f.metadata["unit"] or "-"])
     return _table(["controller", "parameter", "default", "unit"], rows)
 
 

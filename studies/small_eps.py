@@ -24,11 +24,13 @@ from pathlib import Path
 from typing import Any, Dict, List, Tuple
 
 ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT / "fmu_src", ROOT):
+for _p in (ROOT / "fmu_src", ROOT, Path(__file__).resolve().parent):
     if str(_p) not in sys.path:
         sys.path.insert(0, str(_p))
 
 import numpy as np  # noqa: E402
+
+from common import WINDOWS  # noqa: E402  (the gain study's CI windows)
 
 from auvtf import closed_loop  # noqa: E402
 from auvtf.proposed import ProposedParams  # noqa: E402
@@ -37,7 +39,6 @@ from runner import metrics as M  # noqa: E402
 from runner.summary import time_in_saturation  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
-WINDOWS = {1: ((300.0, math.inf),), 2: ((300.0, 500.0), (800.0, 1000.0))}
 MAIN_GAINS = ("k1", "k3", "A1", "B", "Gamma", "beta", "K_lam")
 JOINT_DRAWS = 6
 

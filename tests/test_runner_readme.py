@@ -49,7 +49,7 @@ def _write(tmp_path: Path, doc=DOC) -> Path:
 
 def test_tables_carry_the_metrics_and_the_ratios(tmp_path):
     t = tables(_write(tmp_path))
-    row = next(line for line in t["results"].splitlines() if "| proposed |" in line)
+    row = next(line for line in t["results"].splitlines() if "| Proposed |" in line)
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[2:] == ["6.9", "1.38", "371.2", "7389", "0.8", "0.037 / 0.042"]   # 6.9 / 5.0 = 1.38
     assert "actuator floor | 5 |" in t["results"]

@@ -38,6 +38,7 @@ from typing import Sequence, Tuple
 
 from . import so3
 from .plant import PlantParams, stepper
+from .scenario import clip_torque
 from .signals import Vec2
 from .so3 import Mat3, Vec3
 
@@ -67,8 +68,8 @@ class DelayPredictor:
         return q + (p, omega[1], omega[2]) + _ZERO3
 
     def saturate(self, tau: Vec2) -> Vec2:
-        lim = self.torque_limit
-        return (min(max(tau[0], -lim), lim), min(max(tau[1], -lim), lim))
+        """A command in flight as the actuator will apply it."""
+        return clip_torque(tau, self.torque_limit)
 
     def moment_estimate(self, previous: Vec2, state_prev: State, state: State,
                         tau_applied: Vec2, h: float) -> Vec2:

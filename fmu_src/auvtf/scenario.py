@@ -14,6 +14,11 @@ from .signals import Vec2
 from .so3 import Vec3
 
 
+def clip_torque(tau: Vec2, limit: float) -> Vec2:
+    """(tau_y, tau_z) clipped to [-limit, limit] each: the actuator saturation."""
+    return (min(max(tau[0], -limit), limit), min(max(tau[1], -limit), limit))
+
+
 @dataclass(frozen=True)
 class SetpointSegment:
     """Hold (theta_d, psi_d) up to and including time ``until`` (s)."""
@@ -84,8 +89,7 @@ class Scenario:
         return (last.theta_d, last.psi_d)
 
     def saturate(self, tau: Vec2) -> Vec2:
-        lim = self.torque_limit
-        return (min(max(tau[0], -lim), lim), min(max(tau[1], -lim), lim))
+        return clip_torque(tau, self.torque_limit)
 
 
 def paper_scenario(number: int) -> Scenario:
