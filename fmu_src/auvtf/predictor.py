@@ -4,7 +4,7 @@ A co-simulation master may deliver a controller's command to the plant ``d = del
 communication steps after the controller computed it (docs/coupling-delay.md): 0 under
 Gauss-Seidel, 1 under a plain Jacobi master (every FMU steps on the outputs of the previous
 step), 2 in a Jacobi master with a saturation FMU between controller and plant (libcosim and the
-project's OSP/SSP exports). The command computed at t_k then acts over [t_(k+d), t_(k+d+1)], and
+project's OSP export). The command computed at t_k then acts over [t_(k+d), t_(k+d+1)], and
 the d commands the controller issued before it are still in the pipeline: the controller knows
 them.
 
