@@ -291,10 +291,6 @@ def valid_setpoints(rng: random.Random) -> str:
     return "; ".join(parts)
 
 
-def _finite(xs: Sequence[float]) -> bool:
-    return all(math.isfinite(x) for x in xs)
-
-
 def _same(a: Sequence[float], b: Sequence[float]) -> bool:
     """Bit-identical float sequences (NaN equal to NaN of the same bits)."""
     return len(a) == len(b) and all(struct.pack("<d", x) == struct.pack("<d", y) for x, y in zip(a, b))

@@ -32,11 +32,6 @@ def field_types(params_type: type) -> Dict[str, type]:
     return {f.name: hints[f.name] for f in fields(params_type)}
 
 
-def controller_names() -> Tuple[str, ...]:
-    """The controllers of the registry, by command-line name."""
-    return tuple(CONTROLLERS)
-
-
 def check_controller(name: str) -> str:
     """``name`` if it is a registered controller, else a UsageError listing them."""
     if name not in CONTROLLERS:
@@ -144,9 +139,3 @@ def parse_assignment(text: str, controller: str) -> Tuple[str, str, Any]:
     ptype = params_type(found[0], controller)
     return found[0], key, parse_value(ptype, key, raw, where)
 
-
-def describe_fields(ptype: type) -> typing.List[Tuple[str, str, Any, str, str]]:
-    """(name, type name, default, unit, description) of each field, for listings."""
-    types = field_types(ptype)
-    return [(f.name, types[f.name].__name__, f.default, f.metadata.get("unit", ""),
-             f.metadata.get("description", "")) for f in fields(ptype)]
