@@ -42,6 +42,7 @@ for _p in (ROOT / "fmu_src", ROOT):
 import numpy as np  # noqa: E402
 
 from auvtf import closed_loop  # noqa: E402
+from auvtf.registry import controller_spec  # noqa: E402
 from auvtf.scenario import paper_scenario  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -54,6 +55,44 @@ WINDOWS = {1: ((300.0, math.inf),), 2: ((300.0, 500.0), (800.0, 1000.0))}
 
 METRIC_KEYS = ("finite", "diverged", "sat", "ise", "itse", "ce", "ss_mean", "ss_max", "win_max",
                "peak_cmd", "alpha_step", "rate_max", "wall")
+
+#: The gains the gain sweep varies per controller; with eps, eps_sign and rate_filter_time they are
+#: the columns of parameters in ``results/sweep_<controller>.csv`` (``param_names``).
+SWEPT_GAINS: Dict[str, Tuple[str, ...]] = {
+    "proposed": ("k1", "k3", "A1", "B", "Gamma", "beta", "K_lam"),
+    "comparison1": ("K1_rates", "K1_alpha", "K2_y", "K2_z"),
+    "comparison2": ("K1_rates", "K1_alpha", "K_w", "L", "K_chi"),
+}
+
+
+def param_names(controller: str) -> List[str]:
+    """The parameters the gain sweep chooses for ``controller``."""
+    return ["eps", "eps_sign"] + list(SWEPT_GAINS[controller]) + ["rate_filter_time"]
+
+
+def defaults(controller: str) -> Dict[str, Any]:
+    """The current defaults of the controller's parameter dataclass, for the swept parameters."""
+    d = controller_spec(controller).params()
+    return {g: getattr(d, g) for g in param_names(controller)}
+
+
+def _parse(value: str, like: Any) -> Any:
+    if isinstance(like, str):
+        return value
+    if isinstance(like, int) and not isinstance(like, bool):
+        return int(float(value))
+    return float(value)
+
+
+def chosen_from_results(controller: str = "proposed") -> Dict[str, Any]:
+    """The chosen gain set of a previous sweep (results/sweep_<controller>.csv, row with chosen = 1)."""
+    path = RESULTS / f"sweep_{controller}.csv"
+    like = defaults(controller)
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            if row.get("chosen") == "1":
+                return {g: _parse(row[g], like[g]) for g in param_names(controller) if row.get(g, "") != ""}
+    raise RuntimeError(f"no chosen row in {path}: run studies/gain_sweep.py first")
 
 
 def scenario(number: int, torque_limit: Optional[float] = None):

@@ -28,7 +28,7 @@ from typing import Any, Dict, List, Mapping, Optional
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import ERR_MARGIN, RESULTS, Runner, meets_constraints, write_csv  # noqa: E402
+from common import ERR_MARGIN, RESULTS, Runner, chosen_from_results, meets_constraints, write_csv  # noqa: E402
 
 EPS_VALUES = (0.02, 0.03, 0.05, 0.07, 0.1, 0.15, 0.2, 0.3, 0.5)
 SUBSTEPS = (1, 2, 4, 8, 16)
@@ -179,8 +179,7 @@ def plot(rows) -> None:
 
 
 def main() -> None:
-    import gain_sweep
-    chosen = gain_sweep.chosen_from_results()
+    chosen = chosen_from_results()
     runner = Runner(2)
     try:
         run(runner, chosen)

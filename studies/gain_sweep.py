@@ -45,10 +45,8 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import (DIVERGED_SAT_FRACTION, DIVERGED_SS_MEAN, ERR_MARGIN, RESULTS, ROOT, Runner,  # noqa: E402
-                    meets_constraints, write_csv)
-
-from auvtf.registry import controller_spec  # noqa: E402
+from common import (DIVERGED_SAT_FRACTION, DIVERGED_SS_MEAN, ERR_MARGIN, RESULTS, ROOT, SWEPT_GAINS,  # noqa: E402
+                    Runner, defaults, meets_constraints, param_names, write_csv)
 
 SCEN = (1, 2)
 EPS = 0.1                                   # abs(eps), the controllers' default
@@ -78,20 +76,20 @@ GS, JAC = "gauss-seidel", "jacobi"
 # the controller's parameter dataclass (``defaults``).
 CONTROLLERS: Dict[str, Dict[str, Any]] = {
     "proposed": dict(
-        gains=("k1", "k3", "A1", "B", "Gamma", "beta", "K_lam"),
+        gains=SWEPT_GAINS["proposed"],
         kinematic=("k1",), inner=("k3",),
         secondary=("A1", "B", "Gamma", "K_lam", "beta"),
         robust=("k1", "k3", "A1", "B", "Gamma", "beta", "K_lam"),
         robust_seeds=(2, 3),      # Theta(0) is random in the paper: the choice must not hinge on it
     ),
     "comparison1": dict(
-        gains=("K1_rates", "K1_alpha", "K2_y", "K2_z"),
+        gains=SWEPT_GAINS["comparison1"],
         kinematic=("K1_rates", "K1_alpha"), inner=("K2_y", "K2_z"),
         secondary=("K1_alpha", "K2_z"),
         robust=("K1_rates", "K1_alpha", "K2_y", "K2_z"),
     ),
     "comparison2": dict(
-        gains=("K1_rates", "K1_alpha", "K_w", "L", "K_chi"),
+        gains=SWEPT_GAINS["comparison2"],
         kinematic=("K1_rates", "K1_alpha"), inner=("K_w",),
         secondary=("K1_alpha", "L", "K_chi"),
         robust=("K1_rates", "K1_alpha", "K_w", "L", "K_chi"),
@@ -131,16 +129,6 @@ TRADE_OFFS = {
 
 METRICS = ("finite", "diverged", "sat", "ise", "itse", "ce", "ss_mean", "ss_max", "win_max", "peak_cmd",
            "alpha_step", "rate_max")
-
-
-def param_names(controller: str) -> List[str]:
-    return ["eps", "eps_sign"] + list(CONTROLLERS[controller]["gains"]) + ["rate_filter_time"]
-
-
-def defaults(controller: str) -> Dict[str, Any]:
-    """The current defaults of the controller's parameter dataclass, for the swept parameters."""
-    d = controller_spec(controller).params()
-    return {g: getattr(d, g) for g in param_names(controller)}
 
 
 def jacobi_params(params: Mapping[str, Any]) -> Dict[str, Any]:
@@ -763,26 +751,6 @@ def final_metrics_rows(sets, coup) -> List[Dict[str, Any]]:
                     d["params"] = short(sets[label][c])
                     out.append(d)
     return out
-
-
-def _parse(value: str, like: Any) -> Any:
-    if isinstance(like, str):
-        return value
-    if isinstance(like, int) and not isinstance(like, bool):
-        return int(float(value))
-    return float(value)
-
-
-def chosen_from_results(controller: str = "proposed") -> Dict[str, Any]:
-    """The chosen gain set of a previous sweep (sweep_<controller>.csv, row with chosen = 1)."""
-    import csv
-    path = RESULTS / f"sweep_{controller}.csv"
-    like = defaults(controller)
-    with open(path, newline="") as f:
-        for row in csv.DictReader(f):
-            if row.get("chosen") == "1":
-                return {g: _parse(row[g], like[g]) for g in param_names(controller) if row.get(g, "") != ""}
-    raise RuntimeError(f"no chosen row in {path}: run studies/gain_sweep.py first")
 
 
 def main(argv: Sequence[str] | None = None) -> None:
