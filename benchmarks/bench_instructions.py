@@ -40,7 +40,8 @@ if mode == "inproc":
     from auvtf import closed_loop
     closed_loop.simulate(sc, controller)
 else:
-    from runner import master, process
+    from runner.cosim import master
+    from runner.common import process
     master.simulate(sc, controller)
     process.exit_process(0)
 """

@@ -56,7 +56,7 @@ TARGET_PEAK_BYTES = 200e6    # peak RSS of one run
 LINEAR_TOLERANCE = 0.20      # per-step time at 4x/16x within +-20 % of 1x counts as linear
 
 pc = time.perf_counter
-_ARRAY_FN = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)   # as runner/master.py
+_ARRAY_FN = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)   # as runner/cosim/master.py
 _DO_STEP_FN = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
 
 
@@ -277,7 +277,7 @@ def sample_inproc(sc: Any, controller: str) -> Dict[str, float]:
 
 
 def sample_fmpy(sc: Any, controller: str, fmu_dir: Path, algorithm: str = "gauss-seidel") -> Dict[str, float]:
-    from runner import master
+    from runner.cosim import master
     clock = LoopClock()
     r, wall, cpu = _timed(lambda: master.simulate(sc, controller, None, None, algorithm, clock, fmu_dir))
     return {"wall": r.wall_time, "loop": r.loop_time, "outer": wall, "cpu": cpu, "loop_cpu": clock.cpu(),
@@ -285,7 +285,7 @@ def sample_fmpy(sc: Any, controller: str, fmu_dir: Path, algorithm: str = "gauss
 
 
 def sample_libcosim(sc: Any, controller: str, fmu_dir: Path) -> Dict[str, float]:
-    from runner.libcosim_engine import run_libcosim
+    from runner.cosim.libcosim_engine import run_libcosim
     clock = LoopClock()
     r, wall, cpu = _timed(lambda: run_libcosim(sc, controller, progress=clock, fmu_dir=fmu_dir))
     return {"wall": r.wall_time, "loop": r.loop_time, "outer": wall, "cpu": cpu, "loop_cpu": clock.cpu(),
@@ -404,8 +404,8 @@ def sample_e2e(controller: str, fmu_dir: Path, out: Path) -> Dict[str, Any]:
 
 
 def sample_imports() -> Dict[str, Any]:
-    res = _checked(run_child([sys.executable, "-c", "import runner.cli, runner.master, runner.results, "
-                              "runner.summary, runner.scenarios, runner.progress"]), "import runner")
+    res = _checked(run_child([sys.executable, "-c", "import runner.cli, runner.cosim.master, runner.cosim.results, "
+                              "runner.study.summary, runner.cosim.scenarios, runner.common.progress"]), "import runner")
     return {"wall": res["wall"], "maxrss_kib": res["maxrss_kib"]}
 
 
@@ -440,10 +440,10 @@ MEMORY_CHILD = textwrap.dedent('''\
         from auvtf.closed_loop import simulate
         run = lambda: simulate(sc, controller)
     elif mode == "fmpy":
-        from runner.master import simulate
+        from runner.cosim.master import simulate
         run = lambda: simulate(sc, controller, fmu_dir=fmu_dir)
     else:
-        from runner.libcosim_engine import run_libcosim
+        from runner.cosim.libcosim_engine import run_libcosim
         run = lambda: run_libcosim(sc, controller, fmu_dir=fmu_dir)
     rss_before = status("VmRSS")
     if trace:
@@ -698,7 +698,7 @@ def replays(sc: Any, controller: str, traj: Dict[str, Any], fmu_dir: Path, unzip
     from auvtf import plant as plant_model
     from auvtf.controller import INPUTS
     from auvtf.registry import controller_spec
-    from runner.master import CONTROLLER_RUNNER_INPUTS, PLANT_INPUT_SOURCES
+    from runner.cosim.master import CONTROLLER_RUNNER_INPUTS, PLANT_INPUT_SOURCES
 
     p_in = [s.name for s in plant_model.INPUTS]
     p_inputs = np.column_stack([traj[f"runner.{PLANT_INPUT_SOURCES[n]}"] for n in p_in])
@@ -784,7 +784,7 @@ class Suite:
             real, floor = self.section("build FMUs", lambda: build_fmus(tmp, self.controllers))
             # auvtf is imported only now, right after the build: the FMUs embed what is loaded.
             from auvtf.scenario import paper_scenario
-            from runner.libcosim_engine import libcosim_versions
+            from runner.cosim.libcosim_engine import libcosim_versions
             self.data["versions"].update({k: v for k, v in libcosim_versions().items() if k != "libcosimpy"})
             sc = paper_scenario(1)
             self.data["steps"] = sc.steps
@@ -967,7 +967,7 @@ class Suite:
         row("CPU / wall of the fmpy runs (1.00 = never waited for a CPU)",
             [f"{med([x['cpu'] / x['outer'] for x in runs[c]['fmpy']]):.2f}" for c in C])
         imp = med([x["wall"] for x in e2e["imports"]])
-        L += ["", f"Interpreter start + `import runner.cli, runner.master, ...` alone: {imp:.3f} s; the rest of the "
+        L += ["", f"Interpreter start + `import runner.cli, runner.cosim.master, ...` alone: {imp:.3f} s; the rest of the "
               "end-to-end time beyond `simulate()` is the FMU staleness check (digests of the sources), "
               "writing the CSV/JSON and the summary."]
         if any(x.get("rebuilt") for c in C for x in e2e[c]):

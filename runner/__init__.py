@@ -1,7 +1,16 @@
-"""The fmpy runner: scenarios (TOML), the co-simulation master, result files, command line.
+"""The fmpy runner: co-simulation of the FMUs, the paper's study, checks, and the command line.
 
-``python -m runner build|run|info`` (or the ``auvtf`` console script); see ``runner.cli``.
-Modules: ``scenarios`` (load SCENARIO arguments), ``master`` (``simulate``: the FMI master),
-``results`` (atomic CSV/JSON writing, ``read_csv``), ``params`` (parameter names and types),
-``errors`` (UsageError, SimulationError).
+``python -m runner COMMAND`` (or the ``auvtf`` console script); see ``runner.cli``. Layers, each
+importing only those below it (``tests/test_architecture.py`` holds the code to this):
+
+- ``runner.cli``: the command line; uses every package, and nothing imports it but
+  ``runner.__main__``.
+- ``runner.study`` (compare, metrics, plots, report, actuator floor, README tables) and
+  ``runner.checks`` (validate against references, fuzz the FMUs): each uses ``runner.cosim``,
+  neither uses the other.
+- ``runner.cosim``: scenarios, parameters, faults, the fmpy master, result files, the OSP export
+  and the libcosim engine.
+- ``runner.common``: errors, progress bar, text tables, process exit; no other runner package.
+
+Beneath them all the core, ``auvtf`` (``fmu_src/auvtf``), which imports nothing of the runner.
 """

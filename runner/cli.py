@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
 
-from .errors import BuildFailed, Interrupted, RunnerError, SimulationError, UsageError
+from .common.errors import BuildFailed, Interrupted, RunnerError, SimulationError, UsageError
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,7 +49,7 @@ class Command:
 
 def _build_module() -> Any:
     """``build_fmu`` from the repository root (next to ``runner/``)."""
-    from .master import repo_root
+    from .cosim.master import repo_root
     root = str(repo_root())
     if root not in sys.path:
         sys.path.insert(0, root)
@@ -73,7 +73,7 @@ def build_fmus(fmu_dir: Path, force: bool = False,
 
 
 def _fmu_dir(args: argparse.Namespace) -> Path:
-    from .master import default_fmu_dir
+    from .cosim.master import default_fmu_dir
     return Path(args.fmu_dir) if args.fmu_dir is not None else default_fmu_dir()
 
 
@@ -147,7 +147,7 @@ def _check_writable(directory: Path) -> None:
 def _set_overrides(controller: str, sets: Sequence[str],
                    base: Optional[Mapping[str, Mapping[str, Any]]] = None) -> Dict[str, Dict[str, Any]]:
     """``base`` overrides (plant/controller) with --set on top, validated (before any build)."""
-    from .params import params_type, parse_assignment, validate
+    from .cosim.params import params_type, parse_assignment, validate
     overrides: Dict[str, Dict[str, Any]] = {"plant": dict(base["plant"]) if base else {},
                                             "controller": dict(base["controller"]) if base else {}}
     for text in sets:
@@ -165,14 +165,15 @@ def _overrides(spec: Any, controller: str, sets: Sequence[str]) -> Dict[str, Dic
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from . import faults, master, results, scenarios, summary
-    from .progress import ProgressBar
+    from .cosim import faults, master, results, scenarios
+    from .study import summary
+    from .common.progress import ProgressBar
 
     spec = scenarios.load(args.scenario)
     controller = args.controller
     overrides = _overrides(spec, controller, args.sets)
     if args.engine == "libcosim":
-        from . import libcosim_engine
+        from .cosim import libcosim_engine
         if spec.faults:
             raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
                              "--engine libcosim cannot run them")
@@ -242,7 +243,7 @@ def _setup_export_osp(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_export_osp(args: argparse.Namespace) -> int:
-    from . import osp, scenarios
+    from .cosim import osp, scenarios
 
     spec = scenarios.load(args.scenario)
     if spec.faults:
@@ -309,7 +310,8 @@ def _compare_sets(controller: str, sets: Sequence[str]) -> List[str]:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from . import compare, scenarios
+    from .study import compare
+    from .cosim import scenarios
     from auvtf.registry import CONTROLLERS
 
     if args.jobs < 1:
@@ -354,8 +356,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
 
     from auvtf.registry import CONTROLLERS
 
-    from . import scenarios
-    from .master import PLANT_MODEL, fmu_file
+    from .cosim import scenarios
+    from .cosim.master import PLANT_MODEL, fmu_file
 
     lines = ["Scenarios (bundled; or give the path of a .toml file):"]
     rows = []
@@ -403,7 +405,7 @@ def _tolerance(text: str) -> float:
 
 
 def _setup_validate(p: argparse.ArgumentParser) -> None:
-    from .validate import DEFAULT_ATOL, DEFAULT_RTOL
+    from .checks.validate import DEFAULT_ATOL, DEFAULT_RTOL
     p.add_argument("result", metavar="RESULT.csv", help="result CSV to check (e.g. written by `run`)")
     p.add_argument("--reference", required=True, metavar="REF.csv",
                    help="reference CSV (e.g. tests/reference/<scenario>/<controller>/<FMU>_ref.csv); "
@@ -416,7 +418,7 @@ def _setup_validate(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .validate import format_report, validate_files
+    from .checks.validate import format_report, validate_files
     outcome = validate_files(args.result, args.reference, args.rtol, args.atol)
     print("\n".join(format_report(outcome)))
     return 0 if outcome.passed else 1
@@ -431,8 +433,8 @@ def _setup_readme(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_readme(args: argparse.Namespace) -> int:
-    from .readme import rewrite, tables
-    from .results import write_files
+    from .study.readme import rewrite, tables
+    from .cosim.results import write_files
     path = Path(args.readme)
     try:
         text = path.read_text(encoding="utf-8")
@@ -453,12 +455,12 @@ def _cmd_readme(args: argparse.Namespace) -> int:
 
 
 def _setup_fuzz(p: argparse.ArgumentParser) -> None:
-    from .fuzz import setup_parser
+    from .checks.fuzz import setup_parser
     setup_parser(p)
 
 
 def _cmd_fuzz(args: argparse.Namespace) -> int:
-    from .fuzz import command
+    from .checks.fuzz import command
     return command(args)
 
 

@@ -9,7 +9,7 @@ is held over each interval):
 
 - ``ise = int e^2 dt``, ``itse = int t e^2 dt``, ``ce = int |tau_applied|^2 dt``;
 - ``sat``: seconds during which |tau_y_applied| or |tau_z_applied| sat at the limit
-  (as ``runner.summary.time_in_saturation``); reported, not a constraint;
+  (as ``runner.study.summary.time_in_saturation``); reported, not a constraint;
 - ``ss_mean``, ``ss_max``: mean and max of e over the last 20 % of the run;
 - ``win_max``: max of e on the CI windows (Scenario 1: t >= 300 s; Scenario 2: [300, 500] s
   and [800, 1000] s);

@@ -9,7 +9,7 @@ the FMUs wrap): nominal, FLS seeds 2 and 3, substeps 2, Jacobi coupling with com
 if every run is finite and within the acceptance bound 2 abs(eps) + 0.15 rad on the CI windows,
 and its steady-state maximum (last 20 % of the run) is reported. The bundled scenarios
 ``scenario*_eps005`` and ``scenario*_fine`` use the settings that hold. Errors come from the
-plant's attitude (``runner.metrics``), not from the controller's outputs.
+plant's attitude (``runner.study.metrics``), not from the controller's outputs.
 """
 
 from __future__ import annotations
@@ -35,8 +35,8 @@ from common import WINDOWS  # noqa: E402  (the gain study's CI windows)
 from auvtf import closed_loop  # noqa: E402
 from auvtf.proposed import ProposedParams  # noqa: E402
 from auvtf.scenario import paper_scenario  # noqa: E402
-from runner import metrics as M  # noqa: E402
-from runner.summary import time_in_saturation  # noqa: E402
+from runner.study import metrics as M  # noqa: E402
+from runner.study.summary import time_in_saturation  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 MAIN_GAINS = ("k1", "k3", "A1", "B", "Gamma", "beta", "K_lam")

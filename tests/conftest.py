@@ -24,8 +24,8 @@ def pytest_sessionfinish(session, exitstatus):
 
 
 def pytest_unconfigure(config):
-    """End the test process like the runner does (runner.process.exit_process): pythonfmu 0.7.0's
+    """End the test process like the runner does (runner.common.process.exit_process): pythonfmu 0.7.0's
     library destructors can double-free at interpreter exit, after the summary is printed."""
-    from runner.process import exit_process
+    from runner.common.process import exit_process
 
     exit_process(_EXIT_STATUS[0])

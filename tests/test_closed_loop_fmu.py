@@ -3,7 +3,7 @@ bit for bit against the in-process reference, and against the acceptance bounds,
 Gauss-Seidel and under Jacobi coupling with one and two steps of delay (compensated by the
 controller's predictor, which the runner switches on from the topology).
 
-Every error here is the plant's (``runner.metrics.attitude_error``), never the controller's own
+Every error here is the plant's (``runner.study.metrics.attitude_error``), never the controller's own
 outputs, which describe the predicted state once the predictor is on.
 """
 from __future__ import annotations
@@ -17,8 +17,8 @@ from auvtf.closed_loop import COUPLING_DELAY
 from auvtf.closed_loop import simulate as simulate_in_process
 from auvtf.proposed import ProposedParams
 from auvtf.scenario import paper_scenario
-from runner.master import simulate
-from runner.metrics import acceptance_bound, attitude_error, ise, steady_state_window, time_in_saturation
+from runner.cosim.master import simulate
+from runner.study.metrics import acceptance_bound, attitude_error, ise, steady_state_window, time_in_saturation
 
 # Windows where the attitude error must be within the acceptance bound (after the transients).
 WINDOWS = {1: [(300.0, 800.0)], 2: [(300.0, 500.0), (800.0, 1000.0)]}

@@ -1,8 +1,8 @@
 """The exported OSP system in libcosim: self-contained, and bit-identical to the Jacobi mode.
 
 - The small FMUs (TorqueSaturation, ScenarioSignals) through a plain fmpy host.
-- ``runner.osp.export_osp``: directory contents, no path into the source tree, errors.
-- Scenario 1 with each controller: libcosim (``runner.libcosim_engine``) versus the fmpy
+- ``runner.cosim.osp.export_osp``: directory contents, no path into the source tree, errors.
+- Scenario 1 with each controller: libcosim (``runner.cosim.libcosim_engine``) versus the fmpy
   runner's Jacobi mode versus ``auvtf.closed_loop``'s Jacobi branch. Tolerance reached: 0 (every
   column of all 8001 rows is bit-identical); asserted at 1e-9, which for comparison2 (chaotic in
   the delayed Jacobi loop: a 1e-16 difference grows to O(1) within ~100 steps) is only reachable
@@ -41,9 +41,10 @@ from auvtf.registry import CONTROLLERS  # noqa: E402
 from auvtf.scenario import Scenario, SetpointSegment, SinusoidalDisturbance, paper_scenario  # noqa: E402
 from build_fmu import build_all  # noqa: E402
 from fmi_host import open_fmu  # noqa: E402
-from runner import master, metrics, osp, results  # noqa: E402
-from runner.errors import SimulationError, UsageError  # noqa: E402
-from runner.libcosim_engine import run_export, run_libcosim, write_result  # noqa: E402
+from runner.cosim import master, osp, results  # noqa: E402
+from runner.study import metrics  # noqa: E402
+from runner.common.errors import SimulationError, UsageError  # noqa: E402
+from runner.cosim.libcosim_engine import run_export, run_libcosim, write_result  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 NS = "{http://opensimulationplatform.com/MSMI/OSPSystemStructure}"

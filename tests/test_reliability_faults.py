@@ -18,10 +18,10 @@ from auvtf.closed_loop import column_names
 from auvtf.plant import PlantParams, Remus100Attitude, initial_state
 from auvtf.registry import CONTROLLERS, controller_spec
 from auvtf.scenario import paper_scenario
-from runner import faults as F
-from runner.errors import UsageError
-from runner.master import simulate
-from runner.scenarios import load, loads
+from runner.cosim import faults as F
+from runner.common.errors import UsageError
+from runner.cosim.master import simulate
+from runner.cosim.scenarios import load, loads
 
 HEAD = """
 name = "faulty"
@@ -97,7 +97,7 @@ torque = [0.1, 1.0, -0.5]
 
 
 def reference_loop(sc, controller, faults):
-    """The fault semantics of runner/faults.py, written out plainly around the core models."""
+    """The fault semantics of runner/cosim/faults.py, written out plainly around the core models."""
     spec = controller_spec(controller)
     ctrl = spec.model(spec.params())
     plant = Remus100Attitude(PlantParams(), initial_state(*sc.initial_euler, sc.initial_omega))

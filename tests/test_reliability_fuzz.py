@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from build_fmu import DEFAULT_OUT, build_fmu
-from runner.fuzz import ANOMALIES, FMU_NAMES, format_reports, run_fuzz
+from runner.checks.fuzz import ANOMALIES, FMU_NAMES, format_reports, run_fuzz
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = 40

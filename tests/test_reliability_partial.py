@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from runner.results import read_csv
+from runner.cosim.results import read_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 

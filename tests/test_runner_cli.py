@@ -19,9 +19,9 @@ import pytest
 
 from auvtf.closed_loop import column_names
 from auvtf.closed_loop import simulate as simulate_in_process
-from runner import results
-from runner.errors import ResultFileError
-from runner.scenarios import loads
+from runner.cosim import results
+from runner.common.errors import ResultFileError
+from runner.cosim.scenarios import loads
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -397,9 +397,9 @@ MODULE_CACHE_CHECK = """
 import sys
 from pathlib import Path
 import pytest
-from runner.errors import UsageError
-from runner.master import simulate
-from runner.scenarios import loads
+from runner.common.errors import UsageError
+from runner.cosim.master import simulate
+from runner.cosim.scenarios import loads
 sc = loads(sys.argv[3]).scenario
 simulate(sc, fmu_dir=Path(sys.argv[1]))
 simulate(sc, fmu_dir=Path(sys.argv[1]))          # the same FMUs again: fine
@@ -423,9 +423,9 @@ import sys
 from pathlib import Path
 import pytest
 from auvtf.closed_loop import column_names
-from runner.errors import UsageError
-from runner.master import simulate
-from runner.scenarios import loads
+from runner.common.errors import UsageError
+from runner.cosim.master import simulate
+from runner.cosim.scenarios import loads
 sc = loads(sys.argv[2]).scenario
 d = Path(sys.argv[1])
 with pytest.raises(UsageError, match="set from the scenario's initial state"):

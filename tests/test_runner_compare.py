@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from runner.results import read_csv
+from runner.cosim.results import read_csv
 
 CONTROLLERS = ("proposed", "comparison1", "comparison2")
 FIGURES = ("attitude_error", "torques", "indicators", "fls_weights", "lambda", "quaternion",

@@ -1,4 +1,4 @@
-"""The actuator floor (runner/floor.py) against independent truths.
+"""The actuator floor (runner/study/floor.py) against independent truths.
 
 - Frictionless double integrator (M_qq = M_uq = zgW = 0, no disturbance): the discrete problem is
   a convex QP in the torques (theta_k linear in u, matrix built here from the exact ZOH solution);
@@ -34,8 +34,8 @@ from auvtf.closed_loop import simulate
 from auvtf.plant import PlantParams, initial_state, rate_function, stepper
 from auvtf.registry import CONTROLLERS
 from auvtf.scenario import Scenario, SetpointSegment, SinusoidalDisturbance, paper_scenario
-from runner import metrics
-from runner.floor import Floor, actuator_floor, floor_ratio, pitch_trajectory
+from runner.study import metrics
+from runner.study.floor import Floor, actuator_floor, floor_ratio, pitch_trajectory
 
 NO_DIST = SinusoidalDisturbance(sin_amp=(0.0, 0.0, 0.0), cos_amp=(0.0, 0.0, 0.0))
 FRICTIONLESS = PlantParams(M_qq=0.0, M_uq=0.0, zgW=0.0)

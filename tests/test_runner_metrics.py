@@ -1,4 +1,4 @@
-"""Metrics of runner/metrics.py against closed forms and synthetic signals.
+"""Metrics of runner/study/metrics.py against closed forms and synthetic signals.
 
 Quadrature facts the tolerances rest on:
 - the trapezoid rule is exact for integrands linear in t, so constant e gives ISE = e^2 T and
@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 
 from auvtf.closed_loop import simulate
 from auvtf.scenario import paper_scenario
-from runner import metrics as M
+from runner.study import metrics as M
 
 
 def columns(t: np.ndarray, ex=None, ey=None, ez=None, tau_y=None, tau_z=None, cmd_y=None, cmd_z=None,
@@ -274,7 +274,7 @@ def short_runs() -> Dict[str, Dict[str, np.ndarray]]:
 
 
 def test_compute_metrics_on_a_simulation(short_runs) -> None:
-    from runner.summary import time_in_saturation as summary_saturation
+    from runner.study.summary import time_in_saturation as summary_saturation
     sc = replace(paper_scenario(1), stop_time=30.0)
     for cols in short_runs.values():
         m = M.compute_metrics(cols, sc.torque_limit)
@@ -295,7 +295,7 @@ def test_compute_metrics_requires_limit_for_columns(short_runs) -> None:
 
 
 def test_compute_metrics_from_csv_and_json(tmp_path: Path, short_runs) -> None:
-    from runner.results import write_csv
+    from runner.cosim.results import write_csv
     cols = short_runs["comparison1"]
     names = list(cols)
     path = tmp_path / "scenario1" / "comparison1.csv"

@@ -1,4 +1,4 @@
-"""Figures (runner/plots.py) and the report (runner/report.py) from short in-process runs."""
+"""Figures (runner/study/plots.py) and the report (runner/study/report.py) from short in-process runs."""
 
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ from auvtf.closed_loop import simulate
 from auvtf.registry import CONTROLLERS
 from auvtf.scenario import SetpointSegment, paper_scenario
 from auvtf.signals import parameter_fields
-from runner import metrics as M
-from runner import plots as P
-from runner import report as R
+from runner.study import metrics as M
+from runner.study import plots as P
+from runner.study import report as R
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 MAX_BYTES = 300 * 1024

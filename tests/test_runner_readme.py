@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from runner.errors import UsageError
-from runner.readme import rewrite, tables
+from runner.common.errors import UsageError
+from runner.study.readme import rewrite, tables
 
 ROOT = Path(__file__).resolve().parents[1]
 

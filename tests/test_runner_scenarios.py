@@ -1,4 +1,4 @@
-"""Scenario TOML loading (runner.scenarios) and parameter handling (runner.params)."""
+"""Scenario TOML loading (runner.cosim.scenarios) and parameter handling (runner.cosim.params)."""
 from __future__ import annotations
 
 import math
@@ -6,9 +6,9 @@ import math
 import pytest
 
 from auvtf.scenario import paper_scenario
-from runner import params as P
-from runner import scenarios as S
-from runner.errors import UsageError
+from runner.cosim import params as P
+from runner.cosim import scenarios as S
+from runner.common.errors import UsageError
 
 MINIMAL = """
 name = "mini"

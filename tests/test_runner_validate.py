@@ -26,9 +26,9 @@ from fmpy.util import read_ref_opt_file
 
 from auvtf.closed_loop import column_names
 from auvtf.registry import CONTROLLERS, controller_spec
-from runner import results, scenarios
-from runner.errors import UsageError
-from runner.validate import DEFAULT_ATOL, DEFAULT_RTOL, TIME_TOL, match_times
+from runner.cosim import results, scenarios
+from runner.common.errors import UsageError
+from runner.checks.validate import DEFAULT_ATOL, DEFAULT_RTOL, TIME_TOL, match_times
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "tests" / "reference"

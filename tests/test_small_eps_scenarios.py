@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from runner import scenarios
-from runner.master import simulate
-from runner.metrics import acceptance_bound, attitude_error, steady_state_window
+from runner.cosim import scenarios
+from runner.cosim.master import simulate
+from runner.study.metrics import acceptance_bound, attitude_error, steady_state_window
 
 WINDOWS = {1: [(300.0, 800.0)], 2: [(300.0, 500.0), (800.0, 1000.0)]}
 

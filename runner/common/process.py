@@ -31,7 +31,7 @@ def exit_process(status: int) -> NoReturn:
 
 def console_main(argv: Optional[Sequence[str]] = None) -> NoReturn:
     """Entry point of ``python -m runner`` and the ``auvtf`` console script."""
-    from .cli import main
+    from ..cli import main
 
     try:
         status = main(argv)

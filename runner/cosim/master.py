@@ -25,7 +25,7 @@ unless the caller sets them or the controller FMU has no such parameter (one of 
 Row k of the result holds ``column_names(controller)``: t, the plant's outputs at t, the
 controller's outputs of its step at t and the runner's signals held over [t, t + h].
 
-Faults (``runner.faults``): sensor faults change the controller's R and omega inputs after they
+Faults (``runner.cosim.faults``): sensor faults change the controller's R and omega inputs after they
 are copied from the plant's outputs, actuator faults the applied torques after the saturation,
 disturbance faults the disturbance; a faulted run has the extra column ``runner.fault_active``.
 
@@ -77,7 +77,7 @@ from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 
 from . import params as P
-from .errors import Interrupted, SimulationError, UsageError
+from ..common.errors import Interrupted, SimulationError, UsageError
 from .faults import FAULT_COLUMN, Fault, FaultInjector
 
 PLANT_MODEL = "AuvPlant"
@@ -102,7 +102,7 @@ ProgressCallback = Callable[[int, int], None]
 
 def repo_root() -> Path:
     """The repository (the directory that holds ``runner/`` and ``build_fmu.py``)."""
-    return Path(__file__).resolve().parent.parent
+    return Path(__file__).resolve().parents[2]
 
 
 def default_fmu_dir() -> Path:
@@ -161,7 +161,7 @@ class RunResult:
     wall_time: float
     loop_time: float
     log: List[LogRecord] = field(default_factory=list)
-    #: The scenario's faults (``runner.faults.Fault``), applied between the FMUs.
+    #: The scenario's faults (``runner.cosim.faults.Fault``), applied between the FMUs.
     faults: Tuple[Fault, ...] = ()
     #: None for a complete run; else why it ended early (reason, rows, rows_planned, instance, ...).
     partial: Optional[Dict[str, Any]] = None
@@ -502,7 +502,7 @@ def simulate(scenario: Scenario, controller: str = "proposed",
     """Co-simulate ``scenario`` with the FMUs; the FMI twin of ``auvtf.closed_loop.simulate``.
 
     ``progress(done, total)`` is called at most ~100 times (total = steps + 1 rows). ``faults``
-    are injected between the FMUs (``runner.faults``).
+    are injected between the FMUs (``runner.cosim.faults``).
     Raises UsageError (unknown controller/algorithm/parameter, missing FMU), SimulationError or
     Interrupted (Ctrl-C); the last two carry the completed rows as ``partial``.
     """

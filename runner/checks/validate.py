@@ -30,12 +30,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Dict, List, Optional, Sequence
 
-from .errors import ResultFileError, UsageError
+from ..common.errors import ResultFileError, UsageError
 
 if TYPE_CHECKING:
     import numpy as np
 
-# numpy and runner.results (which loads fmpy) are imported in the functions that use them: the
+# numpy and runner.cosim.results (which loads fmpy) are imported in the functions that use them: the
 # command line builds every sub-command's parser, which imports this module for the defaults, on
 # each call, and importing them here would add ~0.4 s to every command.
 
@@ -85,14 +85,14 @@ class Validation:
 
 
 def load_series(path: Path | str, role: str) -> Dict[str, np.ndarray]:
-    """Read a CSV (``runner.results.read_csv``) and check its time column: finite, strictly increasing.
+    """Read a CSV (``runner.cosim.results.read_csv``) and check its time column: finite, strictly increasing.
 
     Duplicate time points (event iterations, allowed by the FMI Cross-Check rules) are refused: a
     strict comparison needs one value per signal and time point.
     """
     import numpy as np
 
-    from .results import read_csv
+    from ..cosim.results import read_csv
     try:
         cols = read_csv(path)
     except ResultFileError as exc:

@@ -72,7 +72,7 @@ from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 
 from . import params as P
-from .errors import SimulationError, UsageError
+from ..common.errors import SimulationError, UsageError
 from .master import PLANT_MODEL, check_overrides, fmu_file, sha256_of
 
 #: The master algorithm the exported system amounts to (the fmpy runner's mode that reproduces it).
@@ -86,7 +86,7 @@ SATURATION_MODEL = "TorqueSaturation"
 SIGNALS_MODEL = "ScenarioSignals"
 PLANT, CONTROLLER, SATURATION, SIGNALS = "plant", "controller", "saturation", "signals"
 #: The runner's signals (``runner.<name>`` columns) and the FMU variables that carry them in the
-#: exported system: runner signal -> (instance, variable). ``runner.libcosim_engine`` says at
+#: exported system: runner signal -> (instance, variable). ``runner.cosim.libcosim_engine`` says at
 #: which sample each is read.
 RUNNER_SOURCES: Dict[str, Tuple[str, str]] = {
     "theta_d": (SIGNALS, "theta_d"), "psi_d": (SIGNALS, "psi_d"),

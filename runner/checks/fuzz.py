@@ -12,7 +12,7 @@ references, fmi2Reset and fmi2Terminate at random points; at the end fmi2Reset a
 initialization and three steps must work again. Only memory-safe calls are made (valid pointers,
 live FMU states): everything a conforming host can do, not what would crash any C library.
 
-Cases run in batches in child processes (``python -m runner.fuzz --child``) that report each
+Cases run in batches in child processes (``python -m runner.checks.fuzz --child``) that report each
 finished case to a file. A child that dies (signal or non-zero exit) crashed the host on the first
 case it did not report; that case is re-run alone in a fresh child (reproducible or not) and the
 batch resumes after it. A child that reports nothing for ``--case-timeout`` seconds is killed and
@@ -719,7 +719,7 @@ def foreign_material(path: Path, unzip_root: str) -> Dict[str, Any]:
 
 def child_main(argv: Sequence[str]) -> int:
     """Run cases [start, stop) of one FMU; one JSON line per finished case to the report file."""
-    ap = argparse.ArgumentParser(prog="python -m runner.fuzz --child")
+    ap = argparse.ArgumentParser(prog="python -m runner.checks.fuzz --child")
     ap.add_argument("--child", action="store_true")
     ap.add_argument("--fmu", required=True)
     ap.add_argument("--other", required=True)
@@ -792,7 +792,7 @@ class _Task:
 def _child_command(fmu: Path, other: Path, seed: int, start: int, stop: int, report: Path) -> List[str]:
     """The child's command line; it extracts the FMUs beside its report (the parent's directory,
     removed at the end even if the child crashed)."""
-    return [sys.executable, "-m", "runner.fuzz", "--child", "--fmu", str(fmu), "--other", str(other),
+    return [sys.executable, "-m", "runner.checks.fuzz", "--child", "--fmu", str(fmu), "--other", str(other),
             "--seed", str(seed), "--start", str(start), "--stop", str(stop), "--report", str(report),
             "--tmp", str(report.with_suffix(".fmus"))]
 
@@ -801,7 +801,7 @@ def _child_env() -> Dict[str, str]:
     """The environment of a child: this process's, with the repository importable and Python's
     fault handler on (a crashing child prints the Python stack it died in to its stderr, which
     the report keeps)."""
-    root = str(Path(__file__).resolve().parent.parent)
+    root = str(Path(__file__).resolve().parents[2])       # the directory that holds runner/
     path = os.environ.get("PYTHONPATH", "")
     return dict(os.environ, PYTHONPATH=os.pathsep.join([root] + ([path] if path else [])),
                 PYTHONFAULTHANDLER="1")
@@ -814,13 +814,13 @@ def run_fuzz(fmu_dir: Path, models: Sequence[str], cases: int, seed: int, jobs: 
     paths = {m: fmu_dir / f"{m}.fmu" for m in models}
     for m, p in paths.items():
         if not p.is_file():
-            from .errors import UsageError
+            from ..common.errors import UsageError
             raise UsageError(f"FMU not found: {p} (build it with `python -m runner build`)")
     others = {}
     for m in models:
         cand = [n for n in FMU_NAMES if n != m and (fmu_dir / f"{n}.fmu").is_file()]
         if not cand:
-            from .errors import UsageError
+            from ..common.errors import UsageError
             raise UsageError(f"fuzzing {m} needs another FMU in {fmu_dir} for foreign states")
         others[m] = fmu_dir / f"{cand[0]}.fmu"
     reports = {m: FmuReport(m) for m in models}
@@ -975,12 +975,12 @@ def setup_parser(p: argparse.ArgumentParser) -> None:
 
 def command(args: argparse.Namespace) -> int:
     """``fuzz``: exit status 0 if no anomaly was found, 1 otherwise (2 for bad arguments)."""
-    from .errors import UsageError
+    from ..common.errors import UsageError
     if args.cases < 1 or args.batch < 1 or args.jobs < 0 or not args.case_timeout > 0:
         raise UsageError("fuzz: --cases and --batch must be >= 1, --jobs >= 0, --case-timeout > 0")
-    fmu_dir = Path(args.fmu_dir) if args.fmu_dir else Path(__file__).resolve().parent.parent / "build" / "fmu"
+    fmu_dir = Path(args.fmu_dir) if args.fmu_dir else Path(__file__).resolve().parents[2] / "build" / "fmu"
     if not args.no_build:
-        from .cli import _build_log, build_fmus
+        from ..cli import _build_log, build_fmus
         build_fmus(fmu_dir, log=_build_log)
     models = tuple(dict.fromkeys(args.fmu)) if args.fmu else FMU_NAMES
     t0 = time.perf_counter()

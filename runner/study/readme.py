@@ -18,7 +18,7 @@ import re
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping
 
-from .errors import UsageError
+from ..common.errors import UsageError
 from .report import label
 
 __all__ = ["BLOCKS", "tables", "rewrite", "SCENARIO_TITLES"]

@@ -19,7 +19,7 @@ from auvtf.closed_loop import make_params
 from auvtf.plant import PlantParams
 from auvtf.registry import CONTROLLERS, controller_spec
 
-from .errors import UsageError
+from ..common.errors import UsageError
 
 #: Targets of an override: the plant FMU and the controller FMU (also the CSV instance names).
 TARGETS = ("plant", "controller")

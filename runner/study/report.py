@@ -54,7 +54,7 @@ class ScenarioResult:
     normalized: Dict[str, Dict[str, float]]          # controller -> indicator -> J_i / sum J_j
     figures: Dict[str, Path] = field(default_factory=dict)               # figure stem -> PNG
     parameters: Dict[str, Dict[str, Any]] = field(default_factory=dict)  # controller -> name -> value
-    floor: Any = None                    # runner.floor.Floor of the scenario, or the reason it has none (str)
+    floor: Any = None                    # runner.study.floor.Floor of the scenario, or the reason it has none (str)
     #: (controller, coupling label) -> metrics of the runs under Jacobi couplings (compare.COUPLINGS)
     coupling: Dict[Tuple[str, str], Dict[str, float]] = field(default_factory=dict)
 
@@ -95,7 +95,7 @@ def analyze_scenario(scenario: Scenario, runs: Mapping[str, M.ColumnSource],
 
 
 def scenario_floor(scenario: Scenario) -> Any:
-    """The scenario's actuator floor (``runner.floor``), or why it has none (a scenario that is
+    """The scenario's actuator floor (``runner.study.floor``), or why it has none (a scenario that is
     not a pitch-only manoeuvre); the report says which."""
     from .floor import actuator_floor
     try:
@@ -417,7 +417,7 @@ def write_report(out_dir: PathLike, scenarios: Sequence[ScenarioResult],
     ``claims`` defaults to ``check_claims`` of ``scenarios``; figure links are relative to
     ``out_dir``; ``notes`` are extra paragraphs placed after the introduction.
     """
-    from .results import write_files
+    from ..cosim.results import write_files
     base = Path(out_dir)
     base.mkdir(parents=True, exist_ok=True)
     if claims is None:

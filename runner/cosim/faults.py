@@ -58,8 +58,8 @@ import numpy as np
 from auvtf import so3
 from auvtf.scenario import Scenario
 
-from .errors import UsageError
-from .metrics import acceptance_bound, attitude_error
+from ..common.errors import UsageError
+from ..study.metrics import acceptance_bound, attitude_error
 
 KINDS = ("sensor_dropout", "sensor_noise", "sensor_bias", "sensor_nan", "actuator_stuck",
          "actuator_rate_limit", "torque_limit", "disturbance_step")

@@ -1,6 +1,6 @@
 """Scenario files: TOML in, ``auvtf.scenario.Scenario`` (plus parameter overrides) out.
 
-A SCENARIO argument is either the name of a bundled scenario (``runner/scenarios/<name>.toml``:
+A SCENARIO argument is either the name of a bundled scenario (``runner/cosim/scenarios/<name>.toml``:
 ``scenario1``, ``scenario2``, the paper's Sec. 4 experiments) or the path of a ``.toml`` file.
 
 Schema (angles in degrees, as the key names say; everything else SI)::
@@ -32,7 +32,7 @@ Schema (angles in degrees, as the key names say; everything else SI)::
     [controller.proposed]         # optional: overrides for one controller only (wins over [controller])
 
     [[fault]]                     # optional, zero or more: faults injected by the runner between
-    kind = "sensor_dropout"       # the FMUs (kinds, keys and semantics: runner/faults.py)
+    kind = "sensor_dropout"       # the FMUs (kinds, keys and semantics: runner/cosim/faults.py)
     start = 300.0                 # s
     duration = 20.0               # s, optional (default: to the end)
 
@@ -57,7 +57,7 @@ from auvtf.scenario import Scenario, SetpointSegment, SinusoidalDisturbance
 
 from . import faults as F
 from . import params as P
-from .errors import UsageError
+from ..common.errors import UsageError
 
 BUNDLED_DIR = Path(__file__).resolve().parent / "scenarios"
 
@@ -78,7 +78,7 @@ class ScenarioSpec:
     plant: Mapping[str, Any] = field(default_factory=dict)
     controller: Mapping[str, Any] = field(default_factory=dict)
     controller_by_name: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    #: The ``[[fault]]`` entries, in file order (``runner.faults.Fault``).
+    #: The ``[[fault]]`` entries, in file order (``runner.cosim.faults.Fault``).
     faults: Tuple[F.Fault, ...] = ()
 
     @property

@@ -69,7 +69,7 @@ to < 1e-6 relative with an independent duality-gap computation). The solver stop
 improvement of 1e-13 per iteration; the reported ``Manoeuvre.kkt`` (Frank-Wolfe gap) is
 1e-9 .. 1e-7 for the paper's scenarios.
 
-Quadrature of ``runner.metrics``: it integrates ISE and ITSE with the trapezoid rule.
+Quadrature of ``runner.study.metrics``: it integrates ISE and ITSE with the trapezoid rule.
 Trapezoid = rectangle - h e_0^2 / 2 + h e_N^2 / 2 on the same samples, and e_0 is fixed by the
 initial state, so ``ise_trapezoid = ise - h e_0^2 / 2`` bounds the trapezoid ISE from below;
 t_0 e_0^2 = 0, so the rectangle ITSE floor also bounds the trapezoid ITSE (``itse_trapezoid``).
@@ -132,8 +132,8 @@ class Floor:
     itse: float                  #: lower bound of ITSE, rectangle rule (rad^2 s^2)
     method: str                  #: how the bound was computed
     preview: bool                #: True when setpoint changes may be anticipated
-    ise_trapezoid: float         #: lower bound of the trapezoid-rule ISE of runner.metrics
-    itse_trapezoid: float        #: lower bound of the trapezoid-rule ITSE of runner.metrics
+    ise_trapezoid: float         #: lower bound of the trapezoid-rule ISE of runner.study.metrics
+    itse_trapezoid: float        #: lower bound of the trapezoid-rule ITSE of runner.study.metrics
     ise_upper: float             #: ISE of a feasible whole-horizon sequence (certifies tightness)
     itse_upper: float            #: ITSE of a feasible whole-horizon sequence (ITSE optimum's)
     bang_bang_ise: float         #: ISE of time-optimal bang-bang + hold (the heuristic estimate)
@@ -750,7 +750,7 @@ def floor_ratio(ise: float, floor: Floor, rule: str = "rectangle") -> float:
     """``ise / floor``: how many times the actuator floor a controller's ISE is (>= 1 up to tolerance).
 
     ``rule`` names the quadrature ``ise`` was measured with: "rectangle" (the floor's own,
-    default) or "trapezoid" (``runner.metrics``). inf when the floor is 0 and ``ise`` > 0.
+    default) or "trapezoid" (``runner.study.metrics``). inf when the floor is 0 and ``ise`` > 0.
     """
     if rule == "rectangle":
         ref = floor.ise

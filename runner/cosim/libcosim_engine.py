@@ -1,9 +1,9 @@
-"""A second engine: run the exported system (``runner.osp``) in libcosim through libcosimpy.
+"""A second engine: run the exported system (``runner.cosim.osp``) in libcosim through libcosimpy.
 
 ``run_libcosim`` exports the scenario (or runs an existing export), loads
 ``OspSystemStructure.xml`` with libcosimpy, steps libcosim's fixed-step (Jacobi) algorithm and
-returns a ``runner.master.RunResult`` with the columns of ``auvtf.closed_loop.column_names``, so
-``runner.results`` writes the same CSV/JSON as for the fmpy master (``write_result`` here adds an
+returns a ``runner.cosim.master.RunResult`` with the columns of ``auvtf.closed_loop.column_names``, so
+``runner.cosim.results`` writes the same CSV/JSON as for the fmpy master (``write_result`` here adds an
 ``engine`` block to the JSON).
 
 Recording. A time-series observer samples every recorded variable after initialization (sample
@@ -50,7 +50,7 @@ from auvtf.closed_loop import column_names, jacobi_time
 from auvtf.scenario import Scenario
 
 from . import params as P
-from .errors import SimulationError, UsageError
+from ..common.errors import SimulationError, UsageError
 from .master import FmuInfo, LogRecord, RunResult, check_module_cache, sha256_of
 from .osp import ALGORITHM, CONTROLLER, PLANT, RUNNER_SOURCES, SATURATION, Export, export_osp
 
@@ -386,7 +386,7 @@ def run_libcosim(scenario: Scenario, controller: str = "proposed",
                  progress: Optional[ProgressCallback] = None,
                  fmu_dir: Optional[Path | str] = None,
                  export_dir: Optional[Path | str] = None) -> RunResult:
-    """Export ``scenario`` with ``controller`` (``runner.osp.export_osp``) and run it in libcosim.
+    """Export ``scenario`` with ``controller`` (``runner.cosim.osp.export_osp``) and run it in libcosim.
 
     The export goes to ``export_dir`` if given (kept), else to a temporary directory (removed).
     Returns a RunResult shaped like the fmpy master's (algorithm ``jacobi``). Raises UsageError
@@ -410,7 +410,7 @@ def run_libcosim(scenario: Scenario, controller: str = "proposed",
 
 
 def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
-    """``runner.results.write_result`` plus an ``engine`` block (libcosim versions) in the JSON."""
+    """``runner.cosim.results.write_result`` plus an ``engine`` block (libcosim versions) in the JSON."""
     from . import results
     csv_path, json_path = results.result_paths(out_dir, result.scenario.name, result.controller)
     meta = results.metadata(result, csv_path.name)

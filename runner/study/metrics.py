@@ -56,7 +56,7 @@ PAPER_INDICATORS = ("ise", "itse", "ce")
 def load_columns(source: ColumnSource) -> Dict[str, np.ndarray]:
     """Columns as float arrays: ``source`` is a columns mapping or the path of a result CSV."""
     if isinstance(source, (str, Path)):
-        from .results import read_csv
+        from ..cosim.results import read_csv
         return read_csv(source)
     return {name: np.asarray(values, dtype=np.float64) for name, values in source.items()}
 
@@ -569,7 +569,7 @@ def write_metrics_files(out_dir: Union[str, Path],
                         normalized: Optional[Mapping[str, Mapping[str, Mapping[str, float]]]] = None,
                         extra: Optional[Mapping[str, Any]] = None) -> Tuple[Path, Path]:
     """Write ``metrics.csv`` and ``metrics.json`` in ``out_dir`` atomically; returns their paths."""
-    from .results import write_files
+    from ..cosim.results import write_files
     out = Path(out_dir)
     csv_text = metrics_csv_text(metrics_table(per_scenario, normalized))
     json_text = json.dumps(metrics_json_document(per_scenario, normalized, extra), indent=2,

@@ -20,7 +20,7 @@ before, as ``<controller>.partial.csv`` and ``<controller>.partial.json`` (same 
 has a ``partial`` entry saying why and where it stopped), never under the final names; a complete
 result of an earlier run under the final names is left as it was. A complete run removes the
 partial files of an earlier run of the same scenario and controller. Faulted runs have a
-``faults`` entry (the faults and whether and when the loop recovered, ``runner.faults``).
+``faults`` entry (the faults and whether and when the loop recovered, ``runner.cosim.faults``).
 """
 
 from __future__ import annotations
@@ -38,7 +38,7 @@ from typing import IO, Any, Dict, Iterable, List, Mapping, Sequence, Tuple
 import numpy as np
 
 from . import faults as _faults
-from .errors import ResultFileError
+from ..common.errors import ResultFileError
 from .master import RunResult
 
 FORMAT_VERSION = 1

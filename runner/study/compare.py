@@ -26,7 +26,7 @@ import numpy as np
 from auvtf.registry import CONTROLLERS
 from auvtf.scenario import Scenario
 
-from .errors import RunnerError, UsageError
+from ..common.errors import RunnerError, UsageError
 
 PAPER_SCENARIOS = ("scenario1", "scenario2")
 
@@ -83,7 +83,7 @@ def _init_worker(progress: "mp.Queue[Tuple[int, int, int]]") -> None:
 
 def _run(task: RunTask) -> RunOutcome:
     """Worker: one co-simulation, written to disk, returned as columns."""
-    from . import master, results
+    from ..cosim import master, results
 
     def report(done: int, total: int) -> None:
         if _PROGRESS is not None:
