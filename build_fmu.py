@@ -13,7 +13,6 @@ byte-identical FMU.  The .fmu is written atomically (temp file + os.replace).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import importlib.util
 import json
 import os
@@ -24,7 +23,7 @@ import tempfile
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, Iterable, Mapping, Optional, Sequence
+from typing import Any, Callable, Iterable, Mapping, Optional, Sequence
 
 ROOT = Path(__file__).resolve().parent
 SRC = ROOT / "fmu_src"
@@ -37,8 +36,18 @@ STAMP_NAME = "resources/build_stamp.json"
 #: Environment variable read by auvtf_fmi.base.FmuBase.to_xml (kept in sync by name only).
 SOURCE_DIGEST_ENV = "AUVTF_FMI_SOURCE_DIGEST"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-_SKIP_DIRS = {"__pycache__"}
-_SKIP_SUFFIXES = (".pyc", ".pyo", "~", ".swp")
+
+
+def _load_files_module() -> Any:
+    """``auvtf_fmi/files.py`` loaded by path under a private name: importing the package
+    ``auvtf_fmi`` would import pythonfmu into the host's module cache, which FMUs share."""
+    spec = importlib.util.spec_from_file_location("_auvtf_build_files", SRC / "auvtf_fmi" / "files.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_files = _load_files_module()
 
 _CHILD = """
 import json, sys
@@ -90,21 +99,9 @@ def _rel(p: Path) -> str:
         return str(p)
 
 
-def _wanted(name: str) -> bool:
-    """Whether a file belongs into an FMU (no caches, dotfiles, editor backups)."""
-    return not name.startswith(".") and not name.endswith(_SKIP_SUFFIXES)
-
-
 def package_files(pkg: Path) -> dict[str, Path]:
     """Files of a package directory keyed by their path inside the FMU's resources."""
-    out: dict[str, Path] = {}
-    for dirpath, dirnames, filenames in os.walk(pkg):
-        dirnames[:] = sorted(d for d in dirnames if d not in _SKIP_DIRS and not d.startswith("."))
-        for name in sorted(filenames):
-            if _wanted(name):
-                path = Path(dirpath, name)
-                out[f"{pkg.name}/{path.relative_to(pkg).as_posix()}"] = path
-    return out
+    return _files.tree_files(pkg, prefix=f"{pkg.name}/")
 
 
 def _pythonfmu_dir() -> Path:
@@ -132,12 +129,8 @@ def source_digest(files: Mapping[str, Path], options: Mapping[str, bool], name: 
     items.update({f"binaries/{p.relative_to(pfmu / 'resources' / 'binaries').as_posix()}": p
                   for p in (pfmu / "resources" / "binaries").rglob("*") if p.is_file()})
     items["build_fmu.py"] = Path(__file__)
-    h = hashlib.sha256()
-    h.update(json.dumps({"name": name, "options": dict(sorted(options.items()))}).encode())
-    for rel in sorted(items):
-        data = items[rel].read_bytes()
-        h.update(len(rel).to_bytes(8, "little") + rel.encode() + len(data).to_bytes(8, "little") + data)
-    return h.hexdigest()
+    header = json.dumps({"name": name, "options": dict(sorted(options.items()))}).encode()
+    return _files.digest_files(items, header)
 
 
 def read_stamp(fmu: Path) -> Optional[dict]:
@@ -181,7 +174,7 @@ def _repack(built: Path, dest: Path, stamp: dict) -> None:
     try:
         with zipfile.ZipFile(built) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             entries = {i.filename: src.read(i) for i in src.infolist() if not i.is_dir()}
-            bad = [n for n in entries if "__pycache__" in n.split("/") or n.endswith(_SKIP_SUFFIXES)]
+            bad = [n for n in entries if _files.SKIP_DIRS & set(n.split("/")) or n.endswith(_files.SKIP_SUFFIXES)]
             if bad:
                 raise BuildError(f"{dest.name}: unexpected files in the FMU: {bad}")
             entries[STAMP_NAME] = json.dumps(stamp, indent=1, sort_keys=True).encode()

@@ -194,12 +194,12 @@ def test_locked_roll_rk4_is_the_general_rk4():
             assert all(map(math.isfinite, expected))
             assert fast(y, tau, h, n) == expected
     plant = Remus100Attitude(PlantParams(), initial_state())
-    f, y = rate_function(PlantParams()), plant._y
+    f, y = rate_function(PlantParams()), plant.vector
     for k in range(600):
         (ty, tz), (dx, dy, dz) = pitch_through_vertical(k)
         plant.step(H, (ty, tz), (dx, dy, dz))
         y = rk4_steps(f, y, (dx, ty + dy, tz + dz), H / 5, 5)
-        assert plant._y == y
+        assert plant.vector == y
     with pytest.raises(ValueError, match="locked"):
         locked_roll_rk4(PlantParams(roll_mode="free"))
 

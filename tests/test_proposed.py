@@ -1,12 +1,15 @@
 """The proposed controller's sampled-data updates against an independent fine integration."""
 
 import math
+import sys
 
 import numpy as np
 import pytest
 
 from auvtf import so3
-from auvtf.proposed import ProposedParams, TransverseFuzzyController, initial_fls_weights
+from scipy.integrate import solve_ivp
+
+from auvtf.proposed import ProposedParams, TransverseFuzzyController, initial_fls_weights, saturated_lambda_step
 
 R0 = so3.IDENTITY
 W0 = (0.0, 0.02, -0.01)
@@ -42,28 +45,81 @@ def test_lambda_integrates_rate_error_when_not_saturated():
     assert c.lam == pytest.approx((lam0[0] + 0.1 * e_w[0], lam0[1] + 0.1 * e_w[1]), abs=1e-15)
 
 
-def test_lambda_saturated_branch_and_dead_zone():
-    prm = ProposedParams(substeps=1)
-    c = TransverseFuzzyController(prm)
-    c.step(0.0, R0, W0, math.pi / 2, 0.0, (0.0, 0.0))
-    lam0, e_w = np.array(c.lam), np.array(c.e_w)
-    applied = (c.tau_cmd[0] - 2.0, c.tau_cmd[1] + 1.0)
-    dtau = np.array(applied) - np.array(c.tau_cmd)
-    c.step(0.1, R0, W0, math.pi / 2, 0.0, applied)
-    k = prm.K_lam + (e_w @ dtau) / (lam0 @ lam0)
-    expected = math.exp(-0.1 * k) * lam0 + (1 - math.exp(-0.1 * k)) / k * e_w   # exact with k held
-    assert np.allclose(c.lam, expected, atol=1e-14)
-    # And it approaches the ODE solution (k varying with |lambda|) as the sub-steps shrink.
-    fine = TransverseFuzzyController(ProposedParams(substeps=64))
-    fine.step(0.0, R0, W0, math.pi / 2, 0.0, (0.0, 0.0))
-    fine.step(0.1, R0, W0, math.pi / 2, 0.0, applied)
-    ref = fine_euler(lambda lam: -prm.K_lam * lam - (e_w @ dtau) / (lam @ lam) * lam + e_w, lam0, 0.1, 20_000)
-    assert np.allclose(fine.lam, ref, atol=1e-6)
-    # Below eps_lam and saturated: lambda frozen.
+def _lambda_ode(K_lam, e_w, dtau):
+    """Eq. (29) while saturated and outside the dead zone, written from the spec."""
+    e_w, dtau = np.asarray(e_w, float), np.asarray(dtau, float)
+    return lambda t, lam: -K_lam * lam - (e_w @ dtau) / (lam @ lam) * lam + e_w
+
+
+def _lambda_reference(lam0, e_w, dtau, h, K_lam=0.5):
+    sol = solve_ivp(_lambda_ode(K_lam, e_w, dtau), (0.0, h), np.asarray(lam0, float),
+                    method="DOP853", rtol=1e-12, atol=1e-14)
+    assert sol.success
+    return sol.y[:, -1]
+
+
+@pytest.mark.parametrize("lam0, e_w, dtau, substeps, order, final", [
+    # Regular (|lambda|^2 >> 2 |c| h): Strang splitting, second order.
+    ((1.0, 1.0), (0.3, -0.2), (-2.0, 1.0), (4, 8, 16, 32), 1.8, 1e-6),     # c < 0: grows
+    ((0.4, -0.7), (0.3, -0.2), (2.0, -1.0), (4, 8, 16, 32), 1.8, 1e-6),    # c > 0: shrinks
+    # Singular start (|lambda| = 0.054 and c = -3.7): still convergent, at a lower order.
+    ((0.05, 0.02), (-1.5, 0.4), (3.0, 2.0), (16, 64, 256, 1024), 1.2, 1e-3),
+])
+def test_saturated_lambda_step_converges_to_the_ode(lam0, e_w, dtau, substeps, order, final):
+    ref = _lambda_reference(lam0, e_w, dtau, 0.1)
+    errors = [np.linalg.norm(np.array(saturated_lambda_step(lam0, e_w, dtau, 0.5, 0.01, 0.1, n)) - ref)
+              for n in substeps]
+    assert errors[-1] < final
+    ratio = substeps[1] / substeps[0]
+    orders = [math.log(a / b, ratio) for a, b in zip(errors, errors[1:])]
+    assert all(order < o < 2.2 for o in orders), orders
+
+
+def test_saturated_lambda_step_near_the_dead_zone_with_opposed_torque_does_not_overflow():
+    """Regression (fuzz, issue 11): the failing case's sample, replayed at the formula.
+
+    Three random rotations in a row: at 0.1 s a command of -145 N m against -8 N m applied
+    drove lambda from (1, 1) to |lambda| = 0.0142, just above eps_lam; at 0.2 s the applied
+    torque opposed the command (e_w^T dtau = -7.7), so the decay rate K_lam + e_w^T dtau /
+    |lambda|^2 held over the sample was -3.8e4 and exp(-k h) = exp(3.8e3) overflowed. The
+    radial part's exact solution grows |lambda|^2 linearly instead; the result matches the ODE.
+    """
+    lam0 = (0.013809319877720713, -0.003388146762025572)
+    e_w = (0.4742892221105805, 0.008899833147961778)
+    tau_cmd, applied = (5.707888263705234, -1.6866623970139145), (-10.277676120975539, -13.007288284870842)
+    dtau = (applied[0] - tau_cmd[0], applied[1] - tau_cmd[1])
+    held_rate = 0.5 + (e_w[0] * dtau[0] + e_w[1] * dtau[1]) / (lam0[0] ** 2 + lam0[1] ** 2)
+    assert -held_rate * 0.1 > math.log(sys.float_info.max)          # the old formula overflowed
+    for n in (1, 4, 64):
+        assert all(map(math.isfinite, saturated_lambda_step(lam0, e_w, dtau, 0.5, 0.01, 0.1, n)))
+    ref = _lambda_reference(lam0, e_w, dtau, 0.1)
+    assert np.allclose(saturated_lambda_step(lam0, e_w, dtau, 0.5, 0.01, 0.1, 4096), ref, atol=1e-4)
+    # The sub-step count of the default parameters already gets |lambda| right to 10 %.
+    one = saturated_lambda_step(lam0, e_w, dtau, 0.5, 0.01, 0.1, ProposedParams().substeps)
+    assert math.hypot(*one) == pytest.approx(float(np.hypot(*ref)), rel=0.1)
+
+
+def test_saturated_lambda_stops_at_the_dead_zone_and_stays_frozen_below_it():
+    # c = e_w^T dtau = 4 > 0: |lambda|^2 = 0.02 would reach eps_lam^2 after 2.5e-3 s < h.
+    lam = saturated_lambda_step((0.1, 0.1), (1.0, 0.0), (4.0, 0.0), 0.5, 0.01, 0.1, 4)
+    assert math.hypot(*lam) == pytest.approx(0.01, rel=1e-12)
+    # Inside the dead zone and saturated: lambda_dot = 0.
+    assert saturated_lambda_step((0.001, 0.0), (1.0, 0.0), (4.0, 0.0), 0.5, 0.01, 0.1, 4) == (0.001, 0.0)
     c2 = TransverseFuzzyController(ProposedParams(lambda0_y=0.001, lambda0_z=0.0))
     c2.step(0.0, R0, W0, math.pi / 2, 0.0, (0.0, 0.0))
     c2.step(0.1, R0, W0, math.pi / 2, 0.0, (c2.tau_cmd[0] + 5.0, c2.tau_cmd[1]))
     assert c2.lam == (0.001, 0.0)
+
+
+def test_controller_uses_the_saturated_lambda_step_with_the_applied_torque():
+    prm = ProposedParams(substeps=3)
+    c = TransverseFuzzyController(prm)
+    c.step(0.0, R0, W0, math.pi / 2, 0.0, (0.0, 0.0))
+    lam0, e_w = c.lam, c.e_w
+    applied = (c.tau_cmd[0] - 2.0, c.tau_cmd[1] + 1.0)
+    dtau = (applied[0] - c.tau_cmd[0], applied[1] - c.tau_cmd[1])
+    c.step(0.1, R0, W0, math.pi / 2, 0.0, applied)
+    assert np.allclose(c.lam, _lambda_reference(lam0, e_w, dtau, 0.1), atol=1e-5)
 
 
 def test_first_command_is_the_documented_law():

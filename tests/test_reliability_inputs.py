@@ -233,6 +233,21 @@ def test_plant_step_limit_follows_max_internal_step(open_):
     assert "must be <= 0.0001 s" in rejected(fine, 0.0, 0.1)
 
 
+@pytest.mark.parametrize("name", ["TransverseFuzzyController", "QuatTransverseController", "ObserverAuxController"])
+def test_controller_step_limit_with_the_delay_predictor(open_, name):
+    """The predictor integrates the nominal plant over 1 + delay_steps intervals per doStep: the
+    plant's budget of RK4 sub-steps (2000 s at 0.02 s) is shared, so a huge h is refused, not a
+    hang (fuzz: doStep(h = 3000) with delay_steps = 2 never returned)."""
+    good = dict(zip(IN_NAMES, flat(R0) + CTRL_REST))
+    plain = open_(name)
+    plain.set(**good)
+    plain.fmu.doStep(0.0, 3000.0)                                 # no predictor: no bound but 1e6 s
+    delayed = open_(name, delay_steps=2)
+    delayed.set(**good)
+    assert "must be <= 666.66" in rejected(delayed, 0.0, 3000.0)
+    delayed.fmu.doStep(0.0, 0.1)
+
+
 # ---------------------------------------------------------------------------------- parameters, life cycle
 
 @pytest.mark.parametrize("name, params, text", [

@@ -48,7 +48,7 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 
 from . import so3
 from .predictor import DelayPredictor
-from .signals import Signal, Vec2, check_finite, check_range, param
+from .signals import RATE_SIGNALS, ROTATION_SIGNALS, Signal, Vec2, check_finite, check_range, param
 from .so3 import Mat3, Vec3
 from .transverse import ErrorSignal, TransverseKinematics, validate_eps
 
@@ -65,13 +65,7 @@ COMMON_OUTPUTS: Tuple[Signal, ...] = (
 )
 
 # Inputs every controller reads, in this order.
-INPUTS: Tuple[Signal, ...] = tuple(
-    Signal(f"R{i}{j}", "1", f"body-to-NED rotation matrix, row {i} column {j}")
-    for i in (1, 2, 3) for j in (1, 2, 3)
-) + (
-    Signal("omega_x", "rad/s", "body roll rate p"),
-    Signal("omega_y", "rad/s", "body pitch rate q"),
-    Signal("omega_z", "rad/s", "body yaw rate r"),
+INPUTS: Tuple[Signal, ...] = ROTATION_SIGNALS + RATE_SIGNALS + (
     Signal("theta_d", "rad", "pitch setpoint (Z-Y-X Euler angle)"),
     Signal("psi_d", "rad", "yaw setpoint (Z-Y-X Euler angle)"),
     Signal("tau_y_applied", "N.m", "pitch torque actually applied during the previous interval"),
@@ -145,9 +139,10 @@ def validate_controller_params(params: Any, positive: Tuple[str, ...],
 
 def held_rate_step(k: float, dt: float) -> Tuple[float, float]:
     """(decay, gain) of the exact solution of x_dot = -k x + u over dt with k and u held:
-    x <- decay x + gain u (exponential Euler). The auxiliary systems use it where their decay
-    rate k grows with a singular term: forward Euler is unstable there once k dt > 2, which a
-    long saturation (a stuck actuator) reaches."""
+    x <- decay x + gain u (exponential Euler). The auxiliary systems use it where forward Euler
+    is unstable (k dt > 2, which a long saturation reaches). k must not be very negative: exp(-k dt)
+    overflows; Comparison 2's k is >= K_chi > 0, the proposed controller's singular term is solved
+    separately (``auvtf.proposed.saturated_lambda_step``)."""
     kdt = k * dt
     decay = math.exp(-kdt)
     return decay, (dt if abs(kdt) < 1e-12 else (1.0 - decay) / k)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence, Tuple
 
 from . import so3
-from .signals import Signal, check_finite, check_range, param
+from .signals import RATE_SIGNALS, ROTATION_SIGNALS, Signal, check_finite, check_range, param
 from .so3 import Mat3, Quat, Vec3
 
 ROLL_MODES = ("locked", "free")
@@ -316,6 +316,17 @@ class Remus100Attitude:
             omega = (0.0, omega[1], omega[2])
         self._y: Tuple[float, ...] = tuple(value.quat) + omega + tuple(value.position)
 
+    @property
+    def vector(self) -> Tuple[float, ...]:
+        """The integrated 10-vector (q0..q3, p, q, r, x, y, z) as stored: the complete state."""
+        return self._y
+
+    @vector.setter
+    def vector(self, y: Sequence[float]) -> None:
+        if len(y) != 10:
+            raise ValueError(f"plant state vector must have 10 entries, got {len(y)}")
+        self._y = tuple(y)
+
     def internal_steps(self, h: float) -> int:
         """Number of equal RK4 sub-steps used for a communication step h."""
         return internal_steps(h, self.params.max_internal_step)
@@ -369,16 +380,12 @@ INPUTS: Tuple[Signal, ...] = (
     Signal("tau_d_z", "N.m", "disturbance torque about body z (yaw), held over the step"),
 )
 
-OUTPUTS: Tuple[Signal, ...] = tuple(
-    Signal(f"R{i}{j}", "1", f"body-to-NED rotation matrix, row {i} column {j}") for i in (1, 2, 3) for j in (1, 2, 3)
-) + (
+OUTPUTS: Tuple[Signal, ...] = ROTATION_SIGNALS + (
     Signal("q0", "1", "attitude unit quaternion, scalar part (q0 >= 0)"),
     Signal("q1", "1", "attitude unit quaternion, x part"),
     Signal("q2", "1", "attitude unit quaternion, y part"),
     Signal("q3", "1", "attitude unit quaternion, z part"),
-    Signal("omega_x", "rad/s", "body roll rate p"),
-    Signal("omega_y", "rad/s", "body pitch rate q"),
-    Signal("omega_z", "rad/s", "body yaw rate r"),
+) + RATE_SIGNALS + (
     Signal("phi", "rad", "roll, Z-Y-X Euler angle (display only; 0 at gimbal lock)"),
     Signal("theta", "rad", "pitch, Z-Y-X Euler angle (display only)"),
     Signal("psi", "rad", "yaw, Z-Y-X Euler angle (display only; carries the heading at gimbal lock)"),

@@ -19,9 +19,8 @@ Gains are multiples of the 2 x 2 identity (scalars here), as in the starting set
 
 Across a sample (see controller.py for alpha): x and Theta are linear with e_w and xi held, so
 they are advanced by their exact zero-order-hold solution; lambda is exact (``+ h e_w``) when
-not saturated and takes ``substeps`` exponential-Euler steps when saturated (its decay rate
-K_lam + e_w^T dtau / |lambda|^2 held per sub-step; forward Euler went unstable under long
-saturation).
+not saturated and takes ``substeps`` Strang-split steps when saturated, each part solved exactly
+(``saturated_lambda_step``).
 """
 
 from __future__ import annotations
@@ -85,6 +84,40 @@ def initial_fls_weights(seed: int, rules: int = FLS_RULES) -> Tuple[Tuple[float,
     return tuple(values[:rules]), tuple(values[rules:])
 
 
+def saturated_lambda_step(lam: Vec2, e_w: Vec2, dtau: Vec2, K_lam: float, eps_lam: float,
+                          h: float, substeps: int) -> Vec2:
+    """lambda after h of eq. (29) while saturated, with e_w and dtau held over the sample.
+
+    ``lambda_dot = -K_lam lambda + e_w - (c / |lambda|^2) lambda`` with ``c = e_w^T dtau`` is split
+    (Strang, ``substeps`` times) into its linear part, solved exactly, and its singular radial
+    part, also solved exactly: that part keeps the direction and changes ``|lambda|^2`` at the
+    constant rate ``-2 c``. So lambda grows like a square root, never exponentially, when c < 0
+    (holding the rate ``c / |lambda|^2`` over a sub-step instead overflowed ``math.exp`` for
+    |lambda| near eps_lam and c << 0); when c > 0 it reaches the dead zone ``|lambda| = eps_lam``
+    in finite time and stays there (Remark 3: lambda_dot = 0 below eps_lam).
+    """
+    ly, lz = lam
+    ey, ez = e_w
+    c = ey * dtau[0] + ez * dtau[1]
+    dt = h / substeps
+    decay, gain = held_rate_step(K_lam, 0.5 * dt)
+    floor2 = eps_lam * eps_lam
+    for _ in range(substeps):
+        if ly * ly + lz * lz < floor2:
+            break
+        ly, lz = decay * ly + gain * ey, decay * lz + gain * ez
+        norm2 = ly * ly + lz * lz
+        if norm2 < floor2:
+            break
+        target2 = norm2 - 2.0 * c * dt
+        if target2 <= floor2:
+            scale = eps_lam / math.sqrt(norm2)
+            return (scale * ly, scale * lz)
+        scale = math.sqrt(target2 / norm2)
+        ly, lz = decay * scale * ly + gain * ey, decay * scale * lz + gain * ez
+    return (ly, lz)
+
+
 class TransverseFuzzyController(SampledAttitudeController):
     """The proposed controller as a stepping model (see module docstring)."""
 
@@ -140,18 +173,7 @@ class TransverseFuzzyController(SampledAttitudeController):
         if math.hypot(dtau[0], dtau[1]) <= prm.dtau_tol:
             self.lam = (ly + h * ey, lz + h * ez)
             return
-        n = self._substeps
-        dt = h / n
-        coupling = ey * dtau[0] + ez * dtau[1]
-        for _ in range(n):
-            norm2 = ly * ly + lz * lz
-            if norm2 < prm.eps_lam * prm.eps_lam:
-                break
-            # lambda_dot = -k lambda + e_w with k = K_lam + e_w^T dtau / |lambda|^2 held over the
-            # sub-step: its exact solution (exponential Euler).
-            decay, gain = held_rate_step(prm.K_lam + coupling / norm2, dt)
-            ly, lz = decay * ly + gain * ey, decay * lz + gain * ez
-        self.lam = (ly, lz)
+        self.lam = saturated_lambda_step((ly, lz), (ey, ez), dtau, prm.K_lam, prm.eps_lam, h, self._substeps)
 
     def _inner_command(self, rotation: Mat3, omega: Vec3) -> Vec2:
         prm = self.params

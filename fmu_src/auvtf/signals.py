@@ -20,6 +20,20 @@ class Signal:
     description: str
 
 
+#: The measured attitude: the plant outputs it, every controller reads it (same names, same order).
+ROTATION_SIGNALS: Tuple[Signal, ...] = tuple(
+    Signal(f"R{i}{j}", "1", f"body-to-NED rotation matrix, row {i} column {j}")
+    for i in (1, 2, 3) for j in (1, 2, 3)
+)
+
+#: The measured body rates, plant output and controller input.
+RATE_SIGNALS: Tuple[Signal, ...] = (
+    Signal("omega_x", "rad/s", "body roll rate p"),
+    Signal("omega_y", "rad/s", "body pitch rate q"),
+    Signal("omega_z", "rad/s", "body yaw rate r"),
+)
+
+
 def param(default: Any, unit: str, description: str) -> Any:
     """A dataclass field that documents a model parameter (exported as an FMU parameter)."""
     return field(default=default, metadata={"unit": unit, "description": description})

@@ -40,11 +40,6 @@ def vee(m: Mat3) -> Vec3:
     return (0.5 * (m[2][1] - m[1][2]), 0.5 * (m[0][2] - m[2][0]), 0.5 * (m[1][0] - m[0][1]))
 
 
-def transpose(a: Mat3) -> Mat3:
-    (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = a
-    return ((a0, b0, c0), (a1, b1, c1), (a2, b2, c2))
-
-
 def matmul(a: Mat3, b: Mat3) -> Mat3:
     """The product a b."""
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
@@ -315,11 +310,3 @@ def euler_zyx(r: Mat3) -> Vec3:
 def desired_attitude(theta_d: float, psi_d: float) -> Mat3:
     """R_d = Rz(psi_d) Ry(theta_d): the setpoint attitude (no roll is commanded)."""
     return matmul(rot_z(psi_d), rot_y(theta_d))
-
-
-def checked_rotation(m: Mat3, tol: float = 1e-6) -> Mat3:
-    """m itself if it is a rotation to within tol (|m^T m - I|, det > 0); else ValueError."""
-    err = orthonormality_error(m)
-    if not (err <= tol and det3(m) > 0.0):
-        raise ValueError(f"input R is not a rotation matrix: |R^T R - I| = {err:.3g}, det = {det3(m):.3g}")
-    return m

@@ -86,7 +86,7 @@ Value references: Real inputs, Real outputs, Real parameters, then other types, 
 declaration order; ``modelDescription.xml`` lists variables in value-reference order.
 
 Measured cost per call (CPython 3.11, pythonfmu 0.7.0, fmpy 0.3.32, this machine; best of 7 x 4000
-calls; ``tests/test_fmi_glue.py::test_benchmark_get_set`` prints them), 16 Real inputs, 12 Real
+calls; ``benchmarks/bench_fmi_calls.py`` measures them), 16 Real inputs, 12 Real
 outputs, versus a plain pythonfmu model of the same shape (``tests/fixtures/GluePlainFmu.py``)::
 
                                       pythonfmu default    FmuBase
@@ -120,6 +120,8 @@ from pythonfmu._version import __version__ as PYTHONFMU_VERSION
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.fmi2slave import FMI2_MODEL_OPTIONS, Fmi2Slave
 from pythonfmu.logmsg import LogMsg
+
+from .files import tree_digest
 
 __all__ = [
     "UNITS",
@@ -189,8 +191,6 @@ _STATUS_CATEGORY = {
     Fmi2Status.error: "logStatusError",
     Fmi2Status.fatal: "logStatusFatal",
 }
-_SKIP_DIRS = {"__pycache__"}
-_SKIP_SUFFIXES = (".pyc", ".pyo", "~", ".swp")
 
 
 def fmt_value(x: Any) -> str:
@@ -203,27 +203,6 @@ def fmt_value(x: Any) -> str:
     if isinstance(x, str):
         return repr(x)
     return str(x)
-
-
-def tree_digest(root: Path | str) -> str:
-    """SHA-256 over relative paths and contents of the files under root (no caches, no dotfiles).
-
-    Used for reproducible GUIDs when the FMU is built without build_fmu.py (pythonfmu CLI).
-    """
-    root = Path(root)
-    h = hashlib.sha256()
-    files = []
-    for dirpath, dirnames, filenames in os.walk(root):
-        dirnames[:] = sorted(d for d in dirnames if d not in _SKIP_DIRS and not d.startswith("."))
-        for name in filenames:
-            if name.startswith(".") or name.endswith(_SKIP_SUFFIXES):
-                continue
-            files.append(Path(dirpath, name))
-    for path in sorted(files, key=lambda p: p.relative_to(root).as_posix()):
-        rel = path.relative_to(root).as_posix().encode()
-        data = path.read_bytes()
-        h.update(len(rel).to_bytes(8, "little") + rel + len(data).to_bytes(8, "little") + data)
-    return h.hexdigest()
 
 
 def guid_from_digest(model_name: str, digest: str) -> str:

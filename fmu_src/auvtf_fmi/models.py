@@ -89,16 +89,16 @@ class PlantFmu(FmuBase):
     def on_step(self, t: float, h: float) -> Sequence[float]:
         tau_y, tau_z, dx, dy, dz = self.inputs()
         model = self.model
-        y0 = model._y
+        y0 = model.vector
         model.step(h, (tau_y, tau_z), (dx, dy, dz))
         outs = list(model.output_values())
         if not math.isfinite(sum(outs)) and not all(map(math.isfinite, outs)):
-            model._y = y0                   # the glue rejects the step: keep the state too
+            model.vector = y0               # the glue rejects the step: keep the state too
         return outs
 
     def get_private_state(self) -> dict:
         """The integrated 10-vector (quaternion, body rates, NED position)."""
-        return {"y": list(self.model._y) if self.model is not None else None}
+        return {"y": list(self.model.vector) if self.model is not None else None}
 
     def set_private_state(self, state: dict) -> None:
         """Restore the 10-vector; ValueError (state refused) unless it is 10 finite numbers (and
@@ -112,7 +112,7 @@ class PlantFmu(FmuBase):
         if self.model.params.roll_mode == "locked" and y[4] != 0.0:
             # The locked-roll integrator takes p = 0 as given (auvtf.plant.locked_roll_rk4).
             raise ValueError(f"plant state 'y' has roll rate p = {fmt_value(float(y[4]))} but roll is locked")
-        self.model._y = tuple(float(x) for x in y)
+        self.model.vector = tuple(float(x) for x in y)
 
 
 def controller_variables(spec: ControllerSpec) -> Tuple[Var, ...]:
@@ -131,6 +131,12 @@ class ControllerFmu(FmuBase):
 
     def on_initialize(self) -> None:
         self.model = self.SPEC.model(params_of(self, self.SPEC.params))
+        predictor = self.model.predictor
+        if predictor is not None:
+            # The predictor integrates the nominal plant over the interval past and the
+            # delay_steps intervals ahead: the plant's bound on RK4 sub-steps per doStep, shared.
+            self._h_max = min(self.MAX_STEP_SIZE, MAX_INTERNAL_STEPS * predictor.nominal.max_internal_step
+                              / (predictor.delay_steps + 1))
         self.set_outputs(list(self.model.output_values()))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
