@@ -18,15 +18,16 @@ parser-setup function and a handler), so new commands plug in without touching `
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
 import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence
+from typing import Any, Callable, Dict, List, Mapping, NoReturn, Optional, Sequence
 
-from .common.errors import BuildFailed, Interrupted, RunnerError, SimulationError, UsageError
+from .common.errors import Interrupted, RunnerError, SimulationError, UsageError
+from .common.process import exit_process
+from .cosim.fmus import build_fmus, build_log
 
 
 class _Parser(argparse.ArgumentParser):
@@ -47,33 +48,8 @@ class Command:
 
 # --------------------------------------------------------------------------- FMUs
 
-def _build_module() -> Any:
-    """``build_fmu`` from the repository root (next to ``runner/``)."""
-    from .cosim.master import repo_root
-    root = str(repo_root())
-    if root not in sys.path:
-        sys.path.insert(0, root)
-    try:
-        return importlib.import_module("build_fmu")
-    except ModuleNotFoundError as exc:
-        if exc.name != "build_fmu":
-            raise
-        raise UsageError(f"cannot build the FMUs: build_fmu.py not found in {root} "
-                         "(use --no-build with prebuilt FMUs in --fmu-dir)") from None
-
-
-def build_fmus(fmu_dir: Path, force: bool = False,
-               log: Optional[Callable[[str], None]] = print) -> List[Path]:
-    """``build_fmu.build_all`` (rebuilds only stale FMUs); build errors become BuildFailed."""
-    bf = _build_module()
-    try:
-        return bf.build_all(out_dir=fmu_dir, force=force, log=log)
-    except bf.BuildError as exc:
-        raise BuildFailed(f"building the FMUs failed: {exc}", getattr(exc, "status", 1)) from None
-
-
 def _fmu_dir(args: argparse.Namespace) -> Path:
-    from .cosim.master import default_fmu_dir
+    from .cosim.fmus import default_fmu_dir
     return Path(args.fmu_dir) if args.fmu_dir is not None else default_fmu_dir()
 
 
@@ -129,12 +105,6 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
                    help="use the FMUs as they are (do not rebuild stale or missing ones)")
 
 
-def _build_log(line: str) -> None:
-    """During ``run``: report only FMUs that were actually (re)built, on stderr."""
-    if not line.startswith("up to date"):
-        print(line, file=sys.stderr)
-
-
 def _check_writable(directory: Path) -> None:
     """Fail before a run (not after it) if ``directory`` cannot be created or written."""
     probe = directory
@@ -165,9 +135,9 @@ def _overrides(spec: Any, controller: str, sets: Sequence[str]) -> Dict[str, Dic
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    from .common.progress import ProgressBar
     from .cosim import faults, master, results, scenarios
     from .study import summary
-    from .common.progress import ProgressBar
 
     spec = scenarios.load(args.scenario)
     controller = args.controller
@@ -189,7 +159,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     _check_writable(Path(args.out) / spec.name)
     fmu_dir = _fmu_dir(args)
     if not args.no_build:
-        build_fmus(fmu_dir, log=_build_log)
+        build_fmus(fmu_dir, log=build_log)
     show = args.progress if args.progress is not None else sys.stderr.isatty()
     bar = ProgressBar(f"{spec.name}/{controller}") if show else None
     try:
@@ -252,7 +222,7 @@ def _cmd_export_osp(args: argparse.Namespace) -> int:
     overrides = _overrides(spec, args.controller, args.sets)
     fmu_dir = _fmu_dir(args)
     if not args.no_build:
-        build_fmus(fmu_dir, log=_build_log)
+        build_fmus(fmu_dir, log=build_log)
     try:
         exp = osp.export_osp(spec.scenario, args.controller, Path(args.out), overrides["controller"],
                              overrides["plant"], fmu_dir)
@@ -310,8 +280,8 @@ def _compare_sets(controller: str, sets: Sequence[str]) -> List[str]:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from .study import compare
     from .cosim import scenarios
+    from .study import compare
     from auvtf.registry import CONTROLLERS
 
     if args.jobs < 1:
@@ -330,7 +300,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         overrides[c] = _set_overrides(c, sets)
     fmu_dir = _fmu_dir(args)
     if not args.no_build:
-        build_fmus(fmu_dir, log=_build_log)
+        build_fmus(fmu_dir, log=build_log)
     show = args.progress if args.progress is not None else sys.stderr.isatty()
     try:
         compare.compare(out, specs, controllers, overrides, args.jobs, show, fmu_dir, args.stop_time,
@@ -357,7 +327,8 @@ def _cmd_info(args: argparse.Namespace) -> int:
     from auvtf.registry import CONTROLLERS
 
     from .cosim import scenarios
-    from .cosim.master import PLANT_MODEL, fmu_file
+    from .cosim.fmus import fmu_file
+    from .cosim.master import PLANT_MODEL
 
     lines = ["Scenarios (bundled; or give the path of a .toml file):"]
     rows = []
@@ -508,3 +479,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         # Output piped into e.g. `head`: stop quietly (and keep Python from complaining at exit).
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+
+
+def console_main(argv: Optional[Sequence[str]] = None) -> NoReturn:
+    """Entry point of ``python -m runner`` and the ``auvtf`` console script: ``main``, then
+    ``exit_process`` (without pythonfmu's library destructors)."""
+    try:
+        status = main(argv)
+    except SystemExit as exc:           # argparse --help and friends
+        status = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    exit_process(status)

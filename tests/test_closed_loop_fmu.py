@@ -3,7 +3,7 @@ bit for bit against the in-process reference, and against the acceptance bounds,
 Gauss-Seidel and under Jacobi coupling with one and two steps of delay (compensated by the
 controller's predictor, which the runner switches on from the topology).
 
-Every error here is the plant's (``runner.study.metrics.attitude_error``), never the controller's own
+Every error here is the plant's (``runner.cosim.attitude.attitude_error``), never the controller's own
 outputs, which describe the predicted state once the predictor is on.
 """
 from __future__ import annotations

@@ -978,10 +978,10 @@ def command(args: argparse.Namespace) -> int:
     from ..common.errors import UsageError
     if args.cases < 1 or args.batch < 1 or args.jobs < 0 or not args.case_timeout > 0:
         raise UsageError("fuzz: --cases and --batch must be >= 1, --jobs >= 0, --case-timeout > 0")
-    fmu_dir = Path(args.fmu_dir) if args.fmu_dir else Path(__file__).resolve().parents[2] / "build" / "fmu"
+    from ..cosim.fmus import build_fmus, build_log, default_fmu_dir
+    fmu_dir = Path(args.fmu_dir) if args.fmu_dir else default_fmu_dir()
     if not args.no_build:
-        from ..cli import _build_log, build_fmus
-        build_fmus(fmu_dir, log=_build_log)
+        build_fmus(fmu_dir, log=build_log)
     models = tuple(dict.fromkeys(args.fmu)) if args.fmu else FMU_NAMES
     t0 = time.perf_counter()
     reports = run_fuzz(fmu_dir, models, args.cases, args.seed, args.jobs, args.batch, args.case_timeout,

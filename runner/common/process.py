@@ -13,7 +13,7 @@ from __future__ import annotations
 import atexit
 import os
 import sys
-from typing import NoReturn, Optional, Sequence
+from typing import NoReturn
 
 
 def exit_process(status: int) -> NoReturn:
@@ -27,14 +27,3 @@ def exit_process(status: int) -> NoReturn:
             except (OSError, ValueError):
                 pass
         os._exit(status)
-
-
-def console_main(argv: Optional[Sequence[str]] = None) -> NoReturn:
-    """Entry point of ``python -m runner`` and the ``auvtf`` console script."""
-    from ..cli import main
-
-    try:
-        status = main(argv)
-    except SystemExit as exc:           # argparse --help and friends
-        status = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
-    exit_process(status)

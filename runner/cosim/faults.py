@@ -42,8 +42,9 @@ the torque applied over the previous interval, 0 before the first); disturbance 
 Recovery (``recovery``): the attitude error is the true one, ``|log(R_d^T R)|`` from the plant's R
 and the setpoint (a sensor fault can hide it from the controller). The loop has recovered from a
 fault at the first t >= the end of the fault (its start, for a fault that lasts to the end) from
-which the error stays within the normal bound ``2 abs(eps) + 0.15`` rad (``metrics.acceptance_bound``) (eps: the controller's
-parameter) for RECOVERY_WINDOW = 30 s; a run that ends earlier has not recovered.
+which the error stays within the normal bound ``2 abs(eps) + 0.15`` rad
+(``runner.cosim.attitude.acceptance_bound``; eps: the controller's parameter) for
+RECOVERY_WINDOW = 30 s; a run that ends earlier has not recovered.
 """
 
 from __future__ import annotations
@@ -59,7 +60,7 @@ from auvtf import so3
 from auvtf.scenario import Scenario
 
 from ..common.errors import UsageError
-from ..study.metrics import acceptance_bound, attitude_error
+from .attitude import acceptance_bound, attitude_error
 
 KINDS = ("sensor_dropout", "sensor_noise", "sensor_bias", "sensor_nan", "actuator_stuck",
          "actuator_rate_limit", "torque_limit", "disturbance_step")

@@ -49,9 +49,10 @@ from fmpy import read_model_description
 from auvtf.closed_loop import column_names, jacobi_time
 from auvtf.scenario import Scenario
 
-from . import params as P
 from ..common.errors import SimulationError, UsageError
-from .master import FmuInfo, LogRecord, RunResult, check_module_cache, sha256_of
+from . import params as P
+from .fmus import sha256_of
+from .master import FmuInfo, LogRecord, RunResult, check_module_cache
 from .osp import ALGORITHM, CONTROLLER, PLANT, RUNNER_SOURCES, SATURATION, Export, export_osp
 
 ENGINE = "libcosim"

@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import atexit
 import ctypes
-import hashlib
 import math
 import shutil
 import signal
@@ -76,9 +75,10 @@ from auvtf.plant import PlantParams
 from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 
-from . import params as P
 from ..common.errors import Interrupted, SimulationError, UsageError
+from . import params as P
 from .faults import FAULT_COLUMN, Fault, FaultInjector
+from .fmus import fmu_file, sha256_of
 
 PLANT_MODEL = "AuvPlant"
 PLANT_INSTANCE = "plant"
@@ -98,30 +98,6 @@ _ARRAY_FN = CFUNCTYPE(c_int, c_void_p, c_void_p, c_size_t, c_void_p)
 _DO_STEP_FN = CFUNCTYPE(c_int, c_void_p, c_double, c_double, c_int)
 
 ProgressCallback = Callable[[int, int], None]
-
-
-def repo_root() -> Path:
-    """The repository (the directory that holds ``runner/`` and ``build_fmu.py``)."""
-    return Path(__file__).resolve().parents[2]
-
-
-def default_fmu_dir() -> Path:
-    """Where ``build_fmu.build_all()`` puts the FMUs: ``<repo>/build/fmu``."""
-    return repo_root() / "build" / "fmu"
-
-
-def fmu_file(model: str, fmu_dir: Optional[Path] = None) -> Path:
-    """``<fmu_dir>/<model>.fmu``."""
-    return Path(fmu_dir if fmu_dir is not None else default_fmu_dir()) / f"{model}.fmu"
-
-
-def sha256_of(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 @dataclass(frozen=True)

@@ -71,9 +71,10 @@ from auvtf.plant import PlantParams
 from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 
-from . import params as P
 from ..common.errors import SimulationError, UsageError
-from .master import PLANT_MODEL, check_overrides, fmu_file, sha256_of
+from . import params as P
+from .fmus import fmu_file, sha256_of
+from .master import PLANT_MODEL, check_overrides
 
 #: The master algorithm the exported system amounts to (the fmpy runner's mode that reproduces it).
 ALGORITHM = "jacobi"

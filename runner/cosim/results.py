@@ -37,8 +37,8 @@ from typing import IO, Any, Dict, Iterable, List, Mapping, Sequence, Tuple
 
 import numpy as np
 
-from . import faults as _faults
 from ..common.errors import ResultFileError
+from . import faults as _faults
 from .master import RunResult
 
 FORMAT_VERSION = 1

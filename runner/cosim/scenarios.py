@@ -55,9 +55,9 @@ from auvtf.plant import PlantParams
 from auvtf.registry import CONTROLLERS, controller_spec
 from auvtf.scenario import Scenario, SetpointSegment, SinusoidalDisturbance
 
+from ..common.errors import UsageError
 from . import faults as F
 from . import params as P
-from ..common.errors import UsageError
 
 BUNDLED_DIR = Path(__file__).resolve().parent / "scenarios"
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from auvtf.scenario import Scenario
 
-from .metrics import attitude_error
+from ..cosim.attitude import attitude_error
 
 
 def final_error_norm(columns: Mapping[str, np.ndarray]) -> float:
