@@ -27,6 +27,7 @@ from typing import Any, Callable, Dict, List, Mapping, NoReturn, Optional, Seque
 
 from .common.errors import Interrupted, RunnerError, SimulationError, UsageError
 from .common.process import exit_process
+from .common.tables import text_table
 from .cosim.fmus import build_fmus, build_log
 
 
@@ -316,11 +317,6 @@ def _setup_info(p: argparse.ArgumentParser) -> None:
     _add_fmu_dir(p)
 
 
-def _table(rows: Sequence[Sequence[str]], indent: str = "  ") -> List[str]:
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return [indent + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
-
-
 def _cmd_info(args: argparse.Namespace) -> int:
     from fmpy import read_model_description
 
@@ -335,9 +331,9 @@ def _cmd_info(args: argparse.Namespace) -> int:
     for name in scenarios.bundled_names():
         spec = scenarios.load(name)
         rows.append((name, spec.scenario.description))
-    lines += _table(rows)
+    lines += text_table(rows)
     lines += ["", "Controllers (--controller):"]
-    lines += _table([(c.name, f"{c.fmu_name}.fmu", c.summary) for c in CONTROLLERS.values()])
+    lines += text_table([(c.name, f"{c.fmu_name}.fmu", c.summary) for c in CONTROLLERS.values()])
     fmu_dir = _fmu_dir(args)
     lines += ["", f"FMUs in {fmu_dir}:"]
     models = [PLANT_MODEL] + [c.fmu_name for c in CONTROLLERS.values()]
@@ -357,7 +353,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
         for v in md.modelVariables:
             rows.append((v.name, v.causality or "", v.type, v.unit or v.declaredType and
                          v.declaredType.unit or "", v.description or ""))
-        lines += _table(rows, indent="    ")
+        lines += text_table(rows, indent="    ")
     print("\n".join(lines))
     return 0
 

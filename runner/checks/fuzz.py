@@ -34,7 +34,8 @@ calls, accepted and rejected steps, ``nonfinite_rejected`` (rejected doSteps whi
 parameter was non-finite: the denominator of ``nonfinite_accepted``), saved, restored and
 refused states.
 
-The child imports only the standard library and fmpy, so the FMUs run their own embedded code.
+The child imports only the standard library, fmpy and ``runner.common`` (never the core ``auvtf``),
+so the FMUs run their own embedded code.
 """
 
 from __future__ import annotations
@@ -54,6 +55,8 @@ from ctypes import byref, c_char_p, c_double, c_int, c_size_t, c_uint, create_st
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+
+from ..common.tables import text_table
 
 FMU_NAMES = ("AuvPlant", "TransverseFuzzyController", "QuatTransverseController", "ObserverAuxController",
              "TorqueSaturation", "ScenarioSignals")
@@ -927,10 +930,8 @@ def format_reports(reports: Sequence[FmuReport], seed: int) -> List[str]:
     for r in reports:
         others = sum(r.counts[k] for k in ANOMALIES if k not in cols)
         rows.append((r.model,) + tuple(str(r.counts[c]) for c in cols) + (str(others), f"{r.wall_seconds:.1f}"))
-    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
     lines = [f"fuzz: seed {seed}"]
-    lines += ["  " + "  ".join(c.rjust(w) if i else c.ljust(w) for i, (c, w) in enumerate(zip(row, widths)))
-              for row in rows]
+    lines += text_table(rows, align="l" + "r" * (len(head) - 1))
     for r in reports:
         for c in r.crashes:
             if c["case"] is None:

@@ -28,9 +28,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Dict, List, Optional, Sequence
+from typing import TYPE_CHECKING, Dict, List, Optional
 
 from ..common.errors import ResultFileError, UsageError
+from ..common.tables import text_table
 
 if TYPE_CHECKING:
     import numpy as np
@@ -186,11 +187,6 @@ def _num(x: float) -> str:
     return f"{x:.3g}" if math.isfinite(x) else str(x)
 
 
-def _table(rows: Sequence[Sequence[str]]) -> List[str]:
-    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
-    return ["  " + "  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip() for r in rows]
-
-
 def format_report(v: Validation) -> List[str]:
     """The report ``validate`` prints: a header, one line per signal, a verdict line."""
     t = v.reference_times
@@ -208,7 +204,7 @@ def format_report(v: Validation) -> List[str]:
         status = "ok" if c.passed else (f"FAIL at {c.failures} of {t.size} points, "
                                         f"first at t = {_num(c.t_first_failure or 0.0)} s")
         rows.append((c.name, _num(c.max_dev), where, ref_there, _num(c.max_ratio), status))
-    lines += _table(rows)
+    lines += text_table(rows)
     lines.append("")
     if v.not_compared:
         lines.append(f"not compared: {len(v.not_compared)} result column(s) absent from the reference")

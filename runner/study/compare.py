@@ -23,7 +23,6 @@ from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from auvtf.registry import CONTROLLERS
 from auvtf.scenario import Scenario
 
 from ..common.errors import RunnerError, UsageError

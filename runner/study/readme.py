@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping
 
 from ..common.errors import UsageError
+from ..common.tables import markdown_table
 from .report import label
 
 __all__ = ["BLOCKS", "tables", "rewrite", "SCENARIO_TITLES"]
@@ -49,10 +50,9 @@ def _rows(doc: Mapping[str, Any], make: Callable[[str, str, Mapping[str, Any]], 
     return out
 
 
-def _table(header: List[str], rows: List[List[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
-    return "\n".join(lines) + "\n"
+def _block(header: List[str], rows: List[List[str]]) -> str:
+    """A README block: the Markdown table, columns without alignment marks."""
+    return "\n".join(markdown_table(header, rows, "-" * len(header))) + "\n"
 
 
 def results_table(doc: Mapping[str, Any]) -> str:
@@ -68,7 +68,7 @@ def results_table(doc: Mapping[str, Any]) -> str:
     for scenario, floor in floors.items():
         if floor is not None:
             rows.append([SCENARIO_TITLES.get(scenario, scenario), "actuator floor", _g(floor), "1", "", "", "", ""])
-    return _table(["scenario", "controller", "ISE (rad^2 s)", "ISE / floor", "ITSE (rad^2 s^2)",
+    return _block(["scenario", "controller", "ISE (rad^2 s)", "ISE / floor", "ITSE (rad^2 s^2)",
                    "CE (N^2 m^2 s)", "saturated (s)", "steady e mean / max (rad)"], rows)
 
 
@@ -85,7 +85,7 @@ def coupling_table(doc: Mapping[str, Any]) -> str:
             out.append([label(controller), f"`{coupling_name}`", _g(c["ise"]), _g(c["ise"] / m["ise"]),
                         _g(c["ss_error_max"], 2), _g(c["time_in_saturation"], 2)])
         return out
-    return _table(["scenario", "controller", "coupling", "ISE (rad^2 s)", "ISE / Gauss-Seidel ISE",
+    return _block(["scenario", "controller", "coupling", "ISE (rad^2 s)", "ISE / Gauss-Seidel ISE",
                    "steady e max (rad)", "saturated (s)"], _rows(doc, make))
 
 
@@ -109,7 +109,7 @@ def gains_table(doc: Mapping[str, Any]) -> str:
             f = info[name]
             value = f.default if not isinstance(f.default, float) else _g(f.default, 6)
             rows.append([label(controller) if i == 0 else "", f"`{name}`", f"{value}", f.metadata["unit"] or "-"])
-    return _table(["controller", "parameter", "default", "unit"], rows)
+    return _block(["controller", "parameter", "default", "unit"], rows)
 
 
 BLOCKS: Dict[str, Callable[[Mapping[str, Any]], str]] = {"results": results_table, "coupling": coupling_table,

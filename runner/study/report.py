@@ -20,6 +20,7 @@ from auvtf.registry import CONTROLLERS
 from auvtf.scenario import Scenario
 from auvtf.signals import parameter_fields
 
+from ..common.tables import markdown_table
 from . import metrics as M
 
 PathLike = Union[str, Path]
@@ -250,20 +251,6 @@ def format_normalized_table(normalized: Mapping[str, Mapping[str, float]],
     return "\n".join(lines) + "\n"
 
 
-def _md_cell(value: Any) -> str:
-    text = str(value)
-    return text.replace("|", "\\|").replace("\n", " ")
-
-
-def _md_table(header: Sequence[str], rows: Sequence[Sequence[Any]], align: Optional[str] = None) -> List[str]:
-    """GitHub Markdown table lines; ``align`` is one of 'l'/'r' per column."""
-    align = align or "l" + "r" * (len(header) - 1)
-    sep = ["---:" if a == "r" else ":---" for a in align]
-    out = ["| " + " | ".join(_md_cell(h) for h in header) + " |", "|" + "|".join(sep) + "|"]
-    out += ["| " + " | ".join(_md_cell(v) for v in row) + " |" for row in rows]
-    return out
-
-
 def gain_rows(controller: str, values_by_scenario: Mapping[str, Mapping[str, Any]]) -> Tuple[List[str], List[List[str]]]:
     """(header, rows) of a controller's gain table: name, value(s), unit, description.
 
@@ -335,7 +322,7 @@ def _floor_section(scen: ScenarioResult) -> List[str]:
             f"{_fmt(floor.bang_bang_ise, 5)}). ITSE floor {_fmt(floor.itse_trapezoid, 5)} rad^2 s^2.", ""]
     rows = [[label(c), _fmt(v["ise"], 5), _fmt(v["ise"] / floor.ise_trapezoid, 4)]
             for c, v in scen.metrics.items()]
-    out += _md_table(["controller", "ISE (rad^2 s)", "ISE / floor"], rows)
+    out += markdown_table(["controller", "ISE (rad^2 s)", "ISE / floor"], rows)
     return out + [""]
 
 
@@ -353,7 +340,7 @@ def _coupling_section(scen: ScenarioResult) -> List[str]:
         gs = scen.metrics.get(c, {}).get("ise", math.nan)
         rows.append([label(c), f"`{coupling}`", _fmt(m["ise"], 5), _fmt(m["ise"] / gs, 4),
                      _fmt(m["ss_error_max"], 4), _fmt(m["time_in_saturation"], 4)])
-    out += _md_table(["controller", "coupling", "ISE (rad^2 s)", "ISE / Gauss-Seidel ISE",
+    out += markdown_table(["controller", "coupling", "ISE (rad^2 s)", "ISE / Gauss-Seidel ISE",
                       "e max, last 20 % (rad)", "time in saturation (s)"], rows, "llrrrr")
     return out + [""]
 
@@ -363,16 +350,16 @@ def _scenario_section(scen: ScenarioResult, base: Path) -> List[str]:
     out = [f"## {scen.name}", "", f"{scen.description} (stop time {scen.stop_time:g} s, step "
            f"{scen.step:g} s, torque limit +-{scen.torque_limit:g} N m).", ""]
     out += ["### Indicators (raw)", ""]
-    out += _md_table(["controller"] + [h for _, h in RAW_COLUMNS], _metric_rows(scen, RAW_COLUMNS))
+    out += markdown_table(["controller"] + [h for _, h in RAW_COLUMNS], _metric_rows(scen, RAW_COLUMNS))
     out += [""] + _floor_section(scen) + _coupling_section(scen)
     out += ["", "### Normalized indicators J_i / sum_j J_j (paper Fig. 5/12; smaller is better)", ""]
     norm_rows = [[label(c)] + [_fmt(v.get(m, math.nan), 4) for m in M.PAPER_INDICATORS]
                  for c, v in scen.normalized.items()]
-    out += _md_table(["controller"] + [m.upper() for m in M.PAPER_INDICATORS], norm_rows)
+    out += markdown_table(["controller"] + [m.upper() for m in M.PAPER_INDICATORS], norm_rows)
     out += ["", "### Saturation and torques", ""]
-    out += _md_table(["controller"] + [h for _, h in STATE_COLUMNS], _metric_rows(scen, STATE_COLUMNS))
+    out += markdown_table(["controller"] + [h for _, h in STATE_COLUMNS], _metric_rows(scen, STATE_COLUMNS))
     out += ["", "### Steady-state error (measured) and settling", ""]
-    out += _md_table(["controller"] + [h for _, h in STEADY_COLUMNS], _metric_rows(scen, STEADY_COLUMNS))
+    out += markdown_table(["controller"] + [h for _, h in STEADY_COLUMNS], _metric_rows(scen, STEADY_COLUMNS))
     out += ["", "Settling time: counted from the last setpoint change (0 s if none) until e stays "
             "within the band (1.05 x the steady-state maximum) to the end of the run.", ""]
     if scen.figures:
@@ -386,7 +373,7 @@ def _scenario_section(scen: ScenarioResult, base: Path) -> List[str]:
 def _claims_section(claims: Sequence[ClaimCheck]) -> List[str]:
     out = ["## Paper claims, point by point", ""]
     rows = [[c.key, c.scenario, c.claim, c.criterion, c.measured, f"**{c.verdict}**"] for c in claims]
-    out += _md_table(["", "scenario", "paper", "criterion", "measured", "verdict"], rows, "llllll")
+    out += markdown_table(["", "scenario", "paper", "criterion", "measured", "verdict"], rows, "llllll")
     n_ok = sum(1 for c in claims if c.reproduced)
     n_checked = sum(1 for c in claims if c.reproduced is not None)
     out += ["", f"{n_ok} of {n_checked} checked claims reproduced.", ""]
@@ -403,7 +390,7 @@ def _gains_section(scenarios: Sequence[ScenarioResult]) -> List[str]:
         header, rows = gain_rows(c, by_scen)
         spec = CONTROLLERS[c]
         out += [f"### {label(c)}: `{c}` ({spec.params.__name__})", "", f"{spec.summary}.", ""]
-        out += _md_table(header, rows, "l" + "r" * (len(header) - 3) + "ll")
+        out += markdown_table(header, rows, "l" + "r" * (len(header) - 3) + "ll")
         out += [""]
     return out
 
