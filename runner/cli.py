@@ -59,6 +59,26 @@ def _add_fmu_dir(p: argparse.ArgumentParser) -> None:
                    help="directory of the FMUs (default: build/fmu in the repository)")
 
 
+def _add_fmu_options(p: argparse.ArgumentParser) -> None:
+    """--fmu-dir and --no-build, for the commands that run FMUs (built first unless --no-build)."""
+    _add_fmu_dir(p)
+    p.add_argument("--no-build", action="store_true",
+                   help="use the FMUs as they are (do not rebuild stale or missing ones)")
+
+
+def _add_scenario(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="bundled scenario name (see `info`) or path of a scenario .toml file")
+
+
+def _add_progress(p: argparse.ArgumentParser, what: str) -> None:
+    """--progress / --no-progress (default: shown when stderr is a terminal)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--progress", action="store_true", default=None,
+                   help=f"show the progress {what} even if stderr is not a terminal")
+    g.add_argument("--no-progress", action="store_false", dest="progress", help=f"never show the progress {what}")
+
+
 # --------------------------------------------------------------------------- build
 
 def _setup_build(p: argparse.ArgumentParser) -> None:
@@ -76,8 +96,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _setup_run(p: argparse.ArgumentParser) -> None:
     from auvtf.closed_loop import ALGORITHMS
     from auvtf.registry import CONTROLLERS
-    p.add_argument("scenario", metavar="SCENARIO",
-                   help="bundled scenario name (see `info`) or path of a scenario .toml file")
+    _add_scenario(p)
     p.add_argument("--controller", default="proposed", choices=list(CONTROLLERS),
                    help="controller FMU to run (default: proposed)")
     p.add_argument("--out", default="results", metavar="DIR",
@@ -96,14 +115,8 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
                         "run it in libcosim through libcosimpy (default: fmpy)")
     p.add_argument("--export-dir", default=None, metavar="DIR",
                    help="with --engine libcosim: keep the exported system in DIR")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--progress", action="store_true", default=None,
-                   help="show the progress bar even if stderr is not a terminal")
-    g.add_argument("--no-progress", action="store_false", dest="progress",
-                   help="never show the progress bar")
-    _add_fmu_dir(p)
-    p.add_argument("--no-build", action="store_true",
-                   help="use the FMUs as they are (do not rebuild stale or missing ones)")
+    _add_progress(p, "bar")
+    _add_fmu_options(p)
 
 
 def _check_writable(directory: Path) -> None:
@@ -200,17 +213,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _setup_export_osp(p: argparse.ArgumentParser) -> None:
     from auvtf.registry import CONTROLLERS
-    p.add_argument("scenario", metavar="SCENARIO",
-                   help="bundled scenario name (see `info`) or path of a scenario .toml file")
+    _add_scenario(p)
     p.add_argument("--controller", default="proposed", choices=list(CONTROLLERS),
                    help="controller FMU of the system (default: proposed)")
     p.add_argument("--out", required=True, metavar="DIR",
                    help="directory for the FMUs, OspSystemStructure.xml, export.json, README.md")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="sets",
                    help="parameter override, as for run (written as an initial value)")
-    _add_fmu_dir(p)
-    p.add_argument("--no-build", action="store_true",
-                   help="use the FMUs as they are (do not rebuild stale or missing ones)")
+    _add_fmu_options(p)
 
 
 def _cmd_export_osp(args: argparse.Namespace) -> int:
@@ -255,13 +265,8 @@ def _setup_compare(p: argparse.ArgumentParser) -> None:
                    help="shorten every scenario to T seconds (quick checks)")
     p.add_argument("--no-couplings", action="store_false", dest="couplings",
                    help="leave out the Jacobi-coupling runs (1 and 2 steps of delay; DIR/coupling/)")
-    g = p.add_mutually_exclusive_group()
-    g.add_argument("--progress", action="store_true", default=None,
-                   help="show the progress line even if stderr is not a terminal")
-    g.add_argument("--no-progress", action="store_false", dest="progress", help="never show it")
-    _add_fmu_dir(p)
-    p.add_argument("--no-build", action="store_true",
-                   help="use the FMUs as they are (do not rebuild stale or missing ones)")
+    _add_progress(p, "line")
+    _add_fmu_options(p)
 
 
 def _compare_sets(controller: str, sets: Sequence[str]) -> List[str]:
@@ -424,6 +429,7 @@ def _cmd_readme(args: argparse.Namespace) -> int:
 def _setup_fuzz(p: argparse.ArgumentParser) -> None:
     from .checks.fuzz import setup_parser
     setup_parser(p)
+    _add_fmu_options(p)
 
 
 def _cmd_fuzz(args: argparse.Namespace) -> int:

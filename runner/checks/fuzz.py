@@ -958,7 +958,8 @@ def report_json(reports: Sequence[FmuReport], seed: int, cases: int) -> Dict[str
 # =========================================================================== command line
 
 def setup_parser(p: argparse.ArgumentParser) -> None:
-    """Arguments of ``python -m runner fuzz``."""
+    """Arguments of ``python -m runner fuzz`` (the command line adds --fmu-dir and --no-build, as
+    for every command that runs FMUs)."""
     p.add_argument("--cases", type=int, default=1000, metavar="N", help="cases per FMU (default: 1000)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the case generator (default: 0)")
     p.add_argument("--fmu", action="append", choices=list(FMU_NAMES), metavar="NAME", default=None,
@@ -968,10 +969,6 @@ def setup_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--case-timeout", type=float, default=60.0, metavar="SECONDS",
                    help="a child that finishes no case for this long counts as a hang (default: 60)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the report as JSON")
-    p.add_argument("--fmu-dir", metavar="DIR", default=None,
-                   help="directory of the FMUs (default: build/fmu in the repository)")
-    p.add_argument("--no-build", action="store_true",
-                   help="use the FMUs as they are (do not rebuild stale or missing ones)")
 
 
 def command(args: argparse.Namespace) -> int:
