@@ -8,8 +8,8 @@ importing only those below it (``tests/test_architecture.py`` holds the code to 
 - ``runner.study`` (compare, metrics, plots, report, actuator floor, README tables) and
   ``runner.checks`` (validate against references, fuzz the FMUs): each uses ``runner.cosim``,
   neither uses the other.
-- ``runner.cosim``: scenarios, parameters, faults, the fmpy master, result files, the OSP export
-  and the libcosim engine.
+- ``runner.cosim``: scenarios, parameters, faults, the fmpy master, result files, the OSP export,
+  the libcosim engine, building the FMUs, the plant's attitude error and the acceptance bound.
 - ``runner.common``: errors, progress bar, text tables, process exit; no other runner package.
 
 Beneath them all the core, ``auvtf`` (``fmu_src/auvtf``), which imports nothing of the runner.
