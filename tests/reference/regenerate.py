@@ -42,9 +42,9 @@ for _p in (ROOT / "fmu_src", ROOT):     # the project's packages, also without a
         sys.path.insert(0, str(_p))
 
 from auvtf.registry import CONTROLLERS, controller_spec  # noqa: E402
-from runner import scenarios  # noqa: E402
-from runner.results import read_csv, result_paths, write_files  # noqa: E402
-from runner.validate import DEFAULT_ATOL, DEFAULT_RTOL, validate_files  # noqa: E402
+from runner.cosim import scenarios  # noqa: E402
+from runner.cosim.results import read_csv, result_paths, write_files  # noqa: E402
+from runner.checks.validate import DEFAULT_ATOL, DEFAULT_RTOL, validate_files  # noqa: E402
 
 #: Candidate decimation factors, tried in order (factor 10 = 1 s grid at h = 0.1 s).
 DECIMATION_FACTORS = (10, 20, 50, 100, 200, 500, 1000)

@@ -37,7 +37,7 @@ import numpy as np
 from auvtf.closed_loop import simulate
 from auvtf.plant import PlantParams
 from auvtf.registry import CONTROLLERS
-from runner import scenarios
+from runner.cosim import scenarios
 
 #: (rtol, atol) pairs whose worst dev/tol ratio is reported.
 CANDIDATES: Tuple[Tuple[float, float], ...] = ((1e-12, 1e-14), (1e-10, 1e-12), (1e-9, 1e-12),
