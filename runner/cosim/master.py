@@ -178,13 +178,6 @@ def _extracted(path: Path, sha256: str) -> str:
     return _EXTRACTED[sha256]
 
 
-def _dedupe_sys_path(entry: str) -> None:
-    """Keep one ``entry`` in sys.path (pythonfmu inserts its resources dir on every instantiation)."""
-    if sys.path.count(entry) > 1:
-        first = sys.path.index(entry)
-        sys.path[:] = sys.path[:first + 1] + [p for p in sys.path[first + 1:] if p != entry]
-
-
 def check_module_cache(path: Path) -> None:
     """Refuse an FMU whose Python code this process would silently replace by other code.
 
@@ -327,24 +320,22 @@ class _Instance:
     def close(self) -> Optional[SimulationError]:
         """Terminate and free (nothing after fmi2Fatal); returns the error of a failing terminate."""
         problem: Optional[SimulationError] = None
-        try:
-            if self.fmu is not None and self.component is not None and not self.fatal:
-                if self.initialized and not self.errored:
-                    try:
-                        status = self.fmu.fmi2Terminate(self.component)
-                    except FMICallException as exc:
-                        status = exc.status
-                    if status != 0:
-                        problem = self.fail("fmi2Terminate", None, status)
-                if not self.fatal:
-                    self.fmu.freeInstance()
-            elif self.fmu is not None and self.component is None:
-                self.fmu.freeLibrary()  # loaded, but fmi2Instantiate failed
-            self.fmu = None
-            self.component = None
-        finally:
-            if self.unzip_dir is not None:
-                _dedupe_sys_path(str(Path(self.unzip_dir, "resources")))
+        if self.fmu is not None and self.component is not None and not self.fatal:
+            if self.initialized and not self.errored:
+                try:
+                    status = self.fmu.fmi2Terminate(self.component)
+                except FMICallException as exc:
+                    status = exc.status
+                if status != 0:
+                    problem = self.fail("fmi2Terminate", None, status)
+            if not self.fatal:
+                self.fmu.freeInstance()
+        elif self.fmu is not None and self.component is None:
+            self.fmu.freeLibrary()  # loaded, but fmi2Instantiate failed
+        # (pythonfmu puts the resources dir on sys.path at every fmi2Instantiate; the project's
+        # FMUs remove the repeats themselves, auvtf_fmi.base, in any host.)
+        self.fmu = None
+        self.component = None
         return problem
 
     # -- variables -------------------------------------------------------------------------
