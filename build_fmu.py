@@ -72,7 +72,7 @@ class FmuSpec:
 
 
 #: The FMUs of the project: plant, the three controllers, and the scenario's saturation and
-#: signals for masters that cannot compute them (libcosim; see runner/osp.py).
+#: signals for masters that cannot compute them (libcosim; see runner/cosim/osp.py).
 FMUS: tuple[FmuSpec, ...] = (
     FmuSpec(SRC / "AuvPlant.py"),
     FmuSpec(SRC / "TransverseFuzzyController.py"),

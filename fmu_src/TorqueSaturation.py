@@ -1,6 +1,6 @@
 """TorqueSaturation.fmu: the scenario's actuator limit as an FMU, for masters that have no saturation.
 
-libcosim's system structure cannot clip a signal, so an exported system (``runner/osp.py``) puts
+libcosim's system structure cannot clip a signal, so an exported system (``runner/cosim/osp.py``) puts
 this FMU between the controller and the plant. The clipping is ``auvtf.scenario.Scenario.saturate``
 itself (the runner's own saturation), so both compute bit-identical torques.
 

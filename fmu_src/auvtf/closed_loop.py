@@ -9,7 +9,7 @@ Row k of the result holds the values at t_k = k h: the plant's outputs at t_k, t
 outputs of its step at t_k, and the runner's signals held over [t_k, t_k + h]. The last row is
 t = stop_time (the controller steps there too, the plant does not).
 
-The Jacobi mode is libcosim's fixed-step algorithm on the exported system (runner/osp.py), so
+The Jacobi mode is libcosim's fixed-step algorithm on the exported system (runner/cosim/osp.py), so
 that it can be matched bit for bit: its time grid is libcosim's, integer nanoseconds, t_k =
 (k * step_ns) / 1e9 (``jacobi_time``; it may differ from k * h by an ulp), the models step by
 t_(k+1) - t_k, and a command reaches the plant two steps later (the saturation is an FMU there).
@@ -113,7 +113,7 @@ def simulate(scenario: Scenario, controller: str = "proposed",
         y = plant.outputs()
         theta_d, psi_d = scenario.setpoint(t)
         if jacobi:
-            # libcosim's fixed-step algorithm on the exported system (runner/osp.py): every FMU
+            # libcosim's fixed-step algorithm on the exported system (runner/cosim/osp.py): every FMU
             # steps on the values transferred after the previous step, and the saturation is an
             # FMU of its own, so a command reaches the plant two steps later (the initial command
             # before that); one step with the saturation on the connection (jacobi-direct).
