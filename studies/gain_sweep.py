@@ -611,21 +611,38 @@ def _range(vals: Sequence[float]) -> str:
 
 def write_report(studies: Mapping[str, Study], starts, chosen, coup, diag, evidence, margins, wall: float,
                  runs: int, origin: str) -> None:
-    L: List[str] = []
-    L.append("# Gain table: controller gains chosen by studies/gain_sweep.py\n")
-    L.append("Generated file; the procedure and its reasoning are in studies/README.md. abs(eps) = "
-             f"{EPS:g} for all three controllers; sample 0.1 s; torque limit 15 N m. Metrics from the plant's "
-             "state (e = angle of R_d^T R). 'Feasible' = on both scenarios finite, not diverged (non-finite, "
-             f"saturated > {100 * DIVERGED_SAT_FRACTION:g} % of the run, or steady-state mean error > "
-             f"{DIVERGED_SS_MEAN:g} rad) and e <= 2 abs(eps) + {ERR_MARGIN:g} rad on the CI windows; the time in "
-             "saturation is reported, not constrained. J = ISE(S1) + ISE(S2) under Gauss-Seidel. The start "
-             "is each controller's current code default. "
-             f"Computed with the {origin}: outcomes near the stability margin change with "
-             f"last-bit changes of the core's arithmetic (see studies/README.md). {runs} runs, {wall / 60:.1f} min "
-             "wall on Pool(2).\n")
-    L.append("## Chosen gains\n")
-    L.append("| controller | parameter | current default | chosen | changed | trades off |")
-    L.append("|---|---|---|---|---|---|")
+    """Write ``gain_table.md``: one section per helper below, in this order (``starts`` is unused)."""
+    L: List[str] = _report_head(wall, runs, origin)
+    L += _chosen_gains_section(studies, chosen)
+    L += _coupling_metrics_section(coup)
+    L += _sweep_evidence_section(studies, chosen)
+    L += _joint_evidence_lines(studies, evidence)
+    L += _margin_scan_section(margins)
+    L += _claims_section(coup)
+    L += _k1_diagnosis_section(diag)
+    (RESULTS / "gain_table.md").write_text("\n".join(L) + "\n")
+
+
+def _report_head(wall: float, runs: int, origin: str) -> List[str]:
+    """Title and the paragraph on the criterion, the provenance and the effort."""
+    return ["# Gain table: controller gains chosen by studies/gain_sweep.py\n",
+            "Generated file; the procedure and its reasoning are in studies/README.md. abs(eps) = "
+            f"{EPS:g} for all three controllers; sample 0.1 s; torque limit 15 N m. Metrics from the plant's "
+            "state (e = angle of R_d^T R). 'Feasible' = on both scenarios finite, not diverged (non-finite, "
+            f"saturated > {100 * DIVERGED_SAT_FRACTION:g} % of the run, or steady-state mean error > "
+            f"{DIVERGED_SS_MEAN:g} rad) and e <= 2 abs(eps) + {ERR_MARGIN:g} rad on the CI windows; the time in "
+            "saturation is reported, not constrained. J = ISE(S1) + ISE(S2) under Gauss-Seidel. The start "
+            "is each controller's current code default. "
+            f"Computed with the {origin}: outcomes near the stability margin change with "
+            f"last-bit changes of the core's arithmetic (see studies/README.md). {runs} runs, {wall / 60:.1f} min "
+            "wall on Pool(2).\n"]
+
+
+def _chosen_gains_section(studies: Mapping[str, Study], chosen) -> List[str]:
+    """'Chosen gains': every swept parameter, current default vs chosen, and the changes to apply."""
+    L = ["## Chosen gains\n",
+         "| controller | parameter | current default | chosen | changed | trades off |",
+         "|---|---|---|---|---|---|"]
     for c in NAMES:
         sp = studies[c].start
         cp = chosen[c]["params"]
@@ -637,12 +654,17 @@ def write_report(studies: Mapping[str, Study], starts, chosen, coup, diag, evide
         f"{c}: " + (", ".join(f"{g} = {fmt_value(chosen[c]['params'][g])}" for g in param_names(c)
                               if chosen[c]["params"][g] != studies[c].start[g]) or "none")
         for c in NAMES) + ".\n")
-    L.append("## Metrics: current defaults vs chosen gains, per coupling\n")
-    L.append("'jacobi+comp' = algorithm jacobi (the command reaches the plant 2 steps later) with delay_steps = 2; "
-             "'jacobi, no comp' (delay_steps = 0) is for information only. F = feasible on both scenarios.\n")
-    L.append("| controller | gains | coupling | F | scen. | ISE | ITSE | CE | sat (s) | ss mean | ss max | CI-window max | "
-             "peak cmd (N m) | max rate (rad/s) |")
-    L.append("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    return L
+
+
+def _coupling_metrics_section(coup) -> List[str]:
+    """'Metrics': current defaults vs chosen gains, per coupling and scenario."""
+    L = ["## Metrics: current defaults vs chosen gains, per coupling\n",
+         "'jacobi+comp' = algorithm jacobi (the command reaches the plant 2 steps later) with delay_steps = 2; "
+         "'jacobi, no comp' (delay_steps = 0) is for information only. F = feasible on both scenarios.\n",
+         "| controller | gains | coupling | F | scen. | ISE | ITSE | CE | sat (s) | ss mean | ss max | CI-window max | "
+         "peak cmd (N m) | max rate (rad/s) |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for c in NAMES:
         for label in ("start", "chosen"):
             for mode in ("gauss-seidel", "jacobi+comp", "jacobi, no comp"):
@@ -653,41 +675,55 @@ def write_report(studies: Mapping[str, Study], starts, chosen, coup, diag, evide
                              f"{mb['itse']:.0f} | {mb['ce']:.0f} | {mb['sat']:.1f} | {mb['ss_mean']:.3f} | "
                              f"{mb['ss_max']:.3f} | {mb['win_max']:.3f} | {mb['peak_cmd']:.1f} | {mb['rate_max']:.3f} |")
     L.append("")
-    L.append("## Sweep and robustness evidence\n")
+    return L
+
+
+def _sweep_evidence_section(studies: Mapping[str, Study], chosen) -> List[str]:
+    """'Sweep and robustness evidence': one subsection per controller (``_controller_evidence``)."""
+    L = ["## Sweep and robustness evidence\n"]
     for c in NAMES:
-        st = studies[c]
-        L.append(f"### {c}\n")
-        L.append(f"- {len(st.rows)} distinct evaluations (gain set x coupling); stage A grids "
-                 f"{len(KIN_MULT)} x {len(INNER_MULT)} per sign of eps "
-                 f"({'+'.join(st.spec['kinematic'])} x {', '.join(str(m) for m in KIN_MULT)}; "
-                 f"{'+'.join(st.spec['inner'])} x {', '.join(str(m) for m in INNER_MULT)}).")
-        for sign in EPS_SIGNS:
-            g = [r for r in st.grid if r["params"]["eps_sign"] == sign]
-            feas = sorted((r for r in g if r["feasible"]), key=lambda r: r["J"])
-            L.append(f"- stage A, eps_sign = {sign}: {len(feas)}/{len(g)} feasible, "
-                     f"{sum(r['diverged'] for r in g)} diverged; best J "
-                     + (f"{feas[0]['J']:.2f} at {short({k: feas[0]['params'][k] for k in st.spec['kinematic'] + st.spec['inner']})}"
-                        if feas else "none") + ".")
-        L.append("- stage B bases and kept changes:")
-        for msg in st.stage_b_log:
-            L.append(f"  - {msg}")
-        L.append(f"- stage C: robustness runs per candidate: x0.8 / x1.2 on {', '.join(st.spec['robust'])}; substeps "
-                 + ", ".join(str(s) for s in ROBUST_SUBSTEPS)
-                 + (", FLS seeds " + ", ".join(str(s) for s in st.spec["robust_seeds"]) if st.spec.get("robust_seeds") else "")
-                 + f"; {JOINT_DRAWS} joint draws; Jacobi with delay_steps = {JACOBI_DELAY}. "
-                 f"{len(st.tested)} candidate(s) tested in order of J:")
-        for r in st.tested:
-            L.append(f"  - J = {r['J']:.2f} {short(r['params'])}: "
-                     + ("**PASS**" if r["robust_strict"] else f"fails at {r['robust_first_fail']}"))
-        ch = chosen[c]
-        L.append(f"- chosen: J = {ch['J']:.2f}; worst perturbed CI-window error {ch['robust_worst_win']:.3f} rad "
-                 f"(bound {bound(ch['params']):.2f}), worst perturbed saturation {ch['robust_worst_sat']:.1f} s; "
-                 f"ISE over the {JOINT_DRAWS} joint draws: S1 {ch['joint_ise_min_1']:.2f} ... {ch['joint_ise_max_1']:.2f}, "
-                 f"S2 {ch['joint_ise_min_2']:.2f} ... {ch['joint_ise_max_2']:.2f} (nominal {ch['ise_1']:.2f}, "
-                 f"{ch['ise_2']:.2f}). Details: sweep_{c}.csv, robustness_{c}.csv.")
-        L.append("")
-    L.append(f"Evidence beyond the selection: {EVIDENCE_DRAWS} other simultaneous x[0.8, 1.2] perturbations of all "
-             "main gains (joint_evidence.csv):\n")
+        L += _controller_evidence(c, studies[c], chosen[c])
+    return L
+
+
+def _controller_evidence(c: str, st: Study, ch: Mapping[str, Any]) -> List[str]:
+    """One controller's stages A, B and C and its chosen set."""
+    L = [f"### {c}\n",
+         f"- {len(st.rows)} distinct evaluations (gain set x coupling); stage A grids "
+         f"{len(KIN_MULT)} x {len(INNER_MULT)} per sign of eps "
+         f"({'+'.join(st.spec['kinematic'])} x {', '.join(str(m) for m in KIN_MULT)}; "
+         f"{'+'.join(st.spec['inner'])} x {', '.join(str(m) for m in INNER_MULT)})."]
+    for sign in EPS_SIGNS:
+        g = [r for r in st.grid if r["params"]["eps_sign"] == sign]
+        feas = sorted((r for r in g if r["feasible"]), key=lambda r: r["J"])
+        L.append(f"- stage A, eps_sign = {sign}: {len(feas)}/{len(g)} feasible, "
+                 f"{sum(r['diverged'] for r in g)} diverged; best J "
+                 + (f"{feas[0]['J']:.2f} at {short({k: feas[0]['params'][k] for k in st.spec['kinematic'] + st.spec['inner']})}"
+                    if feas else "none") + ".")
+    L.append("- stage B bases and kept changes:")
+    for msg in st.stage_b_log:
+        L.append(f"  - {msg}")
+    L.append(f"- stage C: robustness runs per candidate: x0.8 / x1.2 on {', '.join(st.spec['robust'])}; substeps "
+             + ", ".join(str(s) for s in ROBUST_SUBSTEPS)
+             + (", FLS seeds " + ", ".join(str(s) for s in st.spec["robust_seeds"]) if st.spec.get("robust_seeds") else "")
+             + f"; {JOINT_DRAWS} joint draws; Jacobi with delay_steps = {JACOBI_DELAY}. "
+             f"{len(st.tested)} candidate(s) tested in order of J:")
+    for r in st.tested:
+        L.append(f"  - J = {r['J']:.2f} {short(r['params'])}: "
+                 + ("**PASS**" if r["robust_strict"] else f"fails at {r['robust_first_fail']}"))
+    L.append(f"- chosen: J = {ch['J']:.2f}; worst perturbed CI-window error {ch['robust_worst_win']:.3f} rad "
+             f"(bound {bound(ch['params']):.2f}), worst perturbed saturation {ch['robust_worst_sat']:.1f} s; "
+             f"ISE over the {JOINT_DRAWS} joint draws: S1 {ch['joint_ise_min_1']:.2f} ... {ch['joint_ise_max_1']:.2f}, "
+             f"S2 {ch['joint_ise_min_2']:.2f} ... {ch['joint_ise_max_2']:.2f} (nominal {ch['ise_1']:.2f}, "
+             f"{ch['ise_2']:.2f}). Details: sweep_{c}.csv, robustness_{c}.csv.")
+    L.append("")
+    return L
+
+
+def _joint_evidence_lines(studies: Mapping[str, Study], evidence) -> List[str]:
+    """The joint perturbations beyond the selection, and the FLS seed check of the proposed set."""
+    L = [f"Evidence beyond the selection: {EVIDENCE_DRAWS} other simultaneous x[0.8, 1.2] perturbations of all "
+         "main gains (joint_evidence.csv):\n"]
     for c in NAMES:
         ev = [r for r in evidence if r["controller"] == c]
         L.append(f"- {c}: {sum(r['feasible'] for r in ev)}/{len(ev)} feasible, {sum(r['diverged'] for r in ev)} "
@@ -698,31 +734,45 @@ def write_report(studies: Mapping[str, Study], starts, chosen, coup, diag, evide
         L.append(f"- proposed, FLS seeds {', '.join(str(r['params']['fls_seed']) for r in seeds)} (seed_check_proposed.csv): "
                  f"{sum(r['feasible'] for r in seeds)}/{len(seeds)} feasible; J {_range([r['J'] for r in seeds])}.")
     L.append("")
-    L.append("Margin scan (margin_scan.csv): the primary gain groups of each chosen set scaled together; "
-             "F = feasible on both scenarios, s = finite/no divergence but the CI-window bound violated, D = diverged.\n")
-    L.append("| controller | scaled gains | " + " | ".join(f"x{f:g}" for f in MARGIN_FACTORS) + " |")
-    L.append("|---|---|" + "---|" * len(MARGIN_FACTORS))
+    return L
+
+
+def _margin_scan_section(margins) -> List[str]:
+    """The margin scan table: each chosen set's primary gain groups scaled together."""
+    L = ["Margin scan (margin_scan.csv): the primary gain groups of each chosen set scaled together; "
+         "F = feasible on both scenarios, s = finite/no divergence but the CI-window bound violated, D = diverged.\n",
+         "| controller | scaled gains | " + " | ".join(f"x{f:g}" for f in MARGIN_FACTORS) + " |",
+         "|---|---|" + "---|" * len(MARGIN_FACTORS)]
     for c in NAMES:
         for group in ("kinematic", "inner"):
             st = {r["factor"]: r["status"] for r in margins if r["controller"] == c and r["group"] == group}
             L.append(f"| {c} | {'+'.join(CONTROLLERS[c][group])} | " + " | ".join(st[f] for f in MARGIN_FACTORS) + " |")
     L.append("")
-    L.append("## The paper's claims under this common procedure\n")
-    L.append("Paper: proposed saturates ~2 s vs ~7 s for Comparison 1 (Scenario 1), proposed best on ISE and "
-             "ITSE on both scenarios, CE about equal. Measured with the chosen gains, Gauss-Seidel:\n")
-    L.extend(claims({c: coup[("chosen", c, "gauss-seidel")] for c in NAMES}))
-    L.append("")
-    L.append("Chosen gains, Jacobi with compensation:\n")
-    L.extend(claims({c: coup[("chosen", c, "jacobi+comp")] for c in NAMES}))
-    L.append("")
-    L.append("Current defaults, Gauss-Seidel (for reference):\n")
-    L.extend(claims({c: coup[("start", c, "gauss-seidel")] for c in NAMES}))
-    L.append("")
-    L.append("## k1 diagnosis at the spec's old starting set (k1_diagnosis.csv)\n")
-    L.append("The set " + short(SPEC_START_PROPOSED) + " (eps fixed positive, raw derivative, no rate command "
-             "limit), as before the sign rule, the rate filter and the rate command limit.\n")
-    L.append("| series | k1 | S1 diverged | S1 sat (s) | S1 ISE | S1 peak cmd | S1 max dalpha/sample | S2 diverged | S2 sat (s) |")
-    L.append("|---|---|---|---|---|---|---|---|---|")
+    return L
+
+
+def _claims_section(coup) -> List[str]:
+    """The paper's claims checked with the chosen gains (both couplings) and the current defaults."""
+    L = ["## The paper's claims under this common procedure\n",
+         "Paper: proposed saturates ~2 s vs ~7 s for Comparison 1 (Scenario 1), proposed best on ISE and "
+         "ITSE on both scenarios, CE about equal. Measured with the chosen gains, Gauss-Seidel:\n"]
+    for intro, label, mode in ((None, "chosen", "gauss-seidel"),
+                               ("Chosen gains, Jacobi with compensation:\n", "chosen", "jacobi+comp"),
+                               ("Current defaults, Gauss-Seidel (for reference):\n", "start", "gauss-seidel")):
+        if intro is not None:
+            L.append(intro)
+        L.extend(claims({c: coup[(label, c, mode)] for c in NAMES}))
+        L.append("")
+    return L
+
+
+def _k1_diagnosis_section(diag) -> List[str]:
+    """The k1 diagnosis table at the spec's old starting set."""
+    L = ["## k1 diagnosis at the spec's old starting set (k1_diagnosis.csv)\n",
+         "The set " + short(SPEC_START_PROPOSED) + " (eps fixed positive, raw derivative, no rate command "
+         "limit), as before the sign rule, the rate filter and the rate command limit.\n",
+         "| series | k1 | S1 diverged | S1 sat (s) | S1 ISE | S1 peak cmd | S1 max dalpha/sample | S2 diverged | S2 sat (s) |",
+         "|---|---|---|---|---|---|---|---|---|"]
     by: Dict[Tuple, Dict[int, Mapping[str, Any]]] = {}
     for r in diag:
         by.setdefault((r["series"], r["k1"]), {})[r["scenario"]] = r
@@ -731,7 +781,7 @@ def write_report(studies: Mapping[str, Study], starts, chosen, coup, diag, evide
         L.append(f"| {series} | {k1:g} | {'yes' if a['diverged'] else 'no'} | {a['sat']:.1f} | {a['ise']:.1f} | "
                  f"{a['peak_cmd']:.0f} | {a['alpha_step']:.2f} | {'yes' if b['diverged'] else 'no'} | {b['sat']:.1f} |")
     L.append("")
-    (RESULTS / "gain_table.md").write_text("\n".join(L) + "\n")
+    return L
 
 
 def final_metrics_rows(sets, coup) -> List[Dict[str, Any]]:
