@@ -7,25 +7,13 @@ import os
 import shutil
 import subprocess
 import sys
-import timeit
 import zipfile
-from ctypes import byref
 from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi1 import FMICallException, calloc, free
-from fmpy.fmi2 import (
-    FMU2Slave,
-    fmi2CallbackAllocateMemoryTYPE,
-    fmi2CallbackFreeMemoryTYPE,
-    fmi2CallbackFunctions,
-    fmi2CallbackLoggerTYPE,
-    fmi2Discard,
-    fmi2Real,
-    fmi2ValueReference,
-)
-from fmpy.logging import addLoggerProxy
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import fmi2Discard
 from fmpy.validation import validate_fmu
 
 import numpy as np
@@ -40,7 +28,6 @@ from build_fmu import BuildError, FmuSpec, STAMP_NAME, build_all, build_fmu as b
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 DEMO = FIXTURES / "GlueDemoFmu.py"
-PLAIN = FIXTURES / "GluePlainFmu.py"
 GLUE = ROOT / "fmu_src" / "auvtf_fmi"
 
 
@@ -480,6 +467,3 @@ def test_broken_script_is_one_error_line(tmp_path):
         build(bad, tmp_path / "out")
     assert "furlong" in str(exc.value) and "\n" not in str(exc.value)
     assert not (tmp_path / "out" / "BrokenFmu.fmu").exists()
-
-
-# ---------------------------------------------------------------------------------- speed
