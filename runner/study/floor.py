@@ -80,7 +80,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from functools import lru_cache
-from typing import List, Optional, Sequence, Tuple
+from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy.optimize import brentq, minimize
@@ -433,6 +433,136 @@ def _cost(ths: Sequence[float], target: Sequence[float], weight: Sequence[float]
     return math.fsum(w * (t - th) ** 2 for th, t, w in zip(ths, target, weight))
 
 
+@dataclass
+class _LqStep:
+    """The backward pass's result: per interval the clamped feedforward step ``ks[i]`` and the
+    feedback gains ``gains[i]`` on (theta, q); the predicted decrease ``dv1 alpha + dv2 alpha^2``
+    of a step of length alpha; the value function's gradient (vx0, vx1) and Hessian (v00, v01,
+    v11) at i = 0 (for the free start state's step)."""
+
+    ks: List[float]
+    gains: List[Tuple[float, float]]
+    dv1: float
+    dv2: float
+    vx0: float
+    vx1: float
+    v00: float
+    v01: float
+    v11: float
+
+
+def _backward_sweep(jac: Sequence[Tuple[float, ...]], ths: Sequence[float], u: Sequence[float],
+                    target: Sequence[float], weight: Sequence[float], limit: float, mu: float,
+                    damp: float) -> Optional[_LqStep]:
+    """One backward pass of the LQ subproblem with regularization ``mu`` on V_xx for the gains;
+    None when the regularized R_uu is not positive somewhere (raise mu and retry)."""
+    n = len(u)
+    e = target[n] - ths[n]
+    vx0, vx1 = -2.0 * weight[n] * e, 0.0
+    v00, v01, v11 = 2.0 * weight[n], 0.0, 0.0
+    ks = [0.0] * n
+    gains = [(0.0, 0.0)] * n
+    dv1 = dv2 = 0.0
+    for i in range(n - 1, -1, -1):
+        a00, a01, a02, a10, a11, a12 = jac[i]
+        qx0 = a00 * vx0 + a10 * vx1
+        qx1 = a01 * vx0 + a11 * vx1
+        qu = a02 * vx0 + a12 * vx1
+        va00, va01 = v00 * a00 + v01 * a10, v00 * a01 + v01 * a11
+        va10, va11 = v01 * a00 + v11 * a10, v01 * a01 + v11 * a11
+        qxx00 = a00 * va00 + a10 * va10
+        qxx01 = a00 * va01 + a10 * va11
+        qxx11 = a01 * va01 + a11 * va11
+        vb0, vb1 = v00 * a02 + v01 * a12, v01 * a02 + v11 * a12
+        quu = a02 * vb0 + a12 * vb1
+        qux0, qux1 = vb0 * a00 + vb1 * a10, vb0 * a01 + vb1 * a11
+        rb0, rb1 = vb0 + mu * a02, vb1 + mu * a12
+        ruu = a02 * rb0 + a12 * rb1 + damp
+        rux0, rux1 = rb0 * a00 + rb1 * a10, rb0 * a01 + rb1 * a11
+        if not ruu > 0.0:
+            return None
+        k = -qu / ruu
+        lo, hi = -limit - u[i], limit - u[i]
+        if k <= lo:
+            k, g0, g1 = lo, 0.0, 0.0
+        elif k >= hi:
+            k, g0, g1 = hi, 0.0, 0.0
+        else:
+            g0, g1 = -rux0 / ruu, -rux1 / ruu
+        ks[i] = k
+        gains[i] = (g0, g1)
+        dv1 += k * qu
+        dv2 += 0.5 * k * k * quu
+        vx0 = qx0 + g0 * quu * k + g0 * qu + qux0 * k
+        vx1 = qx1 + g1 * quu * k + g1 * qu + qux1 * k
+        v00 = qxx00 + g0 * quu * g0 + 2.0 * g0 * qux0
+        v01 = qxx01 + g0 * quu * g1 + g0 * qux1 + qux0 * g1
+        v11 = qxx11 + g1 * quu * g1 + 2.0 * g1 * qux1
+        e = target[i] - ths[i]
+        vx0 -= 2.0 * weight[i] * e
+        v00 += 2.0 * weight[i]
+    return _LqStep(ks, gains, dv1, dv2, vx0, vx1, v00, v01, v11)
+
+
+def _start_step(lq: _LqStep, mu: float, x: Tuple[float, float], q_max: float) -> Tuple[float, float]:
+    """Step (d theta, d q) of a free start state: minimizes vx d + d V d / 2 with |q| <= q_max;
+    adds its predicted decrease to ``lq.dv1``, ``lq.dv2``."""
+    d0 = d1 = 0.0
+    r00, r11 = lq.v00 + mu, lq.v11 + mu
+    det = r00 * r11 - lq.v01 * lq.v01
+    if det > 0.0:
+        d0 = (-lq.vx0 * r11 + lq.v01 * lq.vx1) / det
+        d1 = (-lq.vx1 * r00 + lq.v01 * lq.vx0) / det
+        q_new = x[1] + d1
+        if abs(q_new) > q_max:
+            d1 = math.copysign(q_max, q_new) - x[1]
+            d0 = -(lq.vx0 + lq.v01 * d1) / r00
+        lq.dv1 += lq.vx0 * d0 + lq.vx1 * d1
+        lq.dv2 += 0.5 * (lq.v00 * d0 * d0 + 2.0 * lq.v01 * d0 * d1 + lq.v11 * d1 * d1)
+    return d0, d1
+
+
+def _policy_rollout(m: _Pitch, x: Tuple[float, float], d: Tuple[float, float], alpha: float,
+                    lq: _LqStep, u: Sequence[float], ths: Sequence[float], qs: Sequence[float],
+                    dist: Sequence[float], limit: float
+                    ) -> Tuple[Tuple[float, float], List[float], List[float], List[float], List[Tuple[float, ...]]]:
+    """The new policy (step length alpha) through the nonlinear dynamics: start state, torques,
+    pitch angles, rates and interval Jacobians."""
+    th, q = x[0] + alpha * d[0], x[1] + alpha * d[1]
+    x_new = (th, q)
+    n = len(u)
+    u_new = [0.0] * n
+    t_new, q_new, j_new = [th], [q], []
+    ks, gains = lq.ks, lq.gains
+    for i in range(n):
+        g0, g1 = gains[i]
+        v = u[i] + alpha * ks[i] + g0 * (th - ths[i]) + g1 * (q - qs[i])
+        u_new[i] = v = min(max(v, -limit), limit)
+        r = _advance_tangent(m, th, q, v + dist[i])
+        th, q = r[0], r[1]
+        t_new.append(th)
+        q_new.append(q)
+        j_new.append(r[2:])
+    return x_new, u_new, t_new, q_new, j_new
+
+
+def _line_search(m: _Pitch, x: Tuple[float, float], d: Tuple[float, float], lq: _LqStep,
+                 u: Sequence[float], ths: Sequence[float], qs: Sequence[float], dist: Sequence[float],
+                 target: Sequence[float], weight: Sequence[float], limit: float, cost: float
+                 ) -> Optional[Tuple[float, float, Tuple[Any, ...]]]:
+    """Backtracking on the step length: (alpha, cost, rollout) of the first step that gives a
+    sufficient decrease (Armijo, 1e-4 of the predicted), None below alpha = 1e-3."""
+    alpha = 1.0
+    while alpha > 1e-3:
+        rollout = _policy_rollout(m, x, d, alpha, lq, u, ths, qs, dist, limit)
+        c_new = _cost(rollout[2], target, weight)
+        expected = -(alpha * lq.dv1 + alpha * alpha * lq.dv2)
+        if c_new < cost and (cost - c_new) >= 1e-4 * expected:
+            return alpha, c_new, rollout
+        alpha *= 0.5
+    return None
+
+
 def _ilqr(m: _Pitch, x0: Tuple[float, float], free_start: bool, u0: Sequence[float],
           dist: Sequence[float], target: Sequence[float], weight: Sequence[float], limit: float,
           q_max: float, max_iter: int = 300, tol: float = 1e-13
@@ -459,103 +589,23 @@ def _ilqr(m: _Pitch, x0: Tuple[float, float], free_start: bool, u0: Sequence[flo
     damp = 2e-10 * (sum(weight) / len(weight) if n else 1.0)
     it = 0
     for it in range(1, max_iter + 1):
-        # ---- backward pass (regularization mu on V_xx for the gains)
-        while True:
-            e = target[n] - ths[n]
-            vx0, vx1 = -2.0 * weight[n] * e, 0.0
-            v00, v01, v11 = 2.0 * weight[n], 0.0, 0.0
-            ks = [0.0] * n
-            gains = [(0.0, 0.0)] * n
-            dv1 = dv2 = 0.0
-            ok = True
-            for i in range(n - 1, -1, -1):
-                a00, a01, a02, a10, a11, a12 = jac[i]
-                qx0 = a00 * vx0 + a10 * vx1
-                qx1 = a01 * vx0 + a11 * vx1
-                qu = a02 * vx0 + a12 * vx1
-                va00, va01 = v00 * a00 + v01 * a10, v00 * a01 + v01 * a11
-                va10, va11 = v01 * a00 + v11 * a10, v01 * a01 + v11 * a11
-                qxx00 = a00 * va00 + a10 * va10
-                qxx01 = a00 * va01 + a10 * va11
-                qxx11 = a01 * va01 + a11 * va11
-                vb0, vb1 = v00 * a02 + v01 * a12, v01 * a02 + v11 * a12
-                quu = a02 * vb0 + a12 * vb1
-                qux0, qux1 = vb0 * a00 + vb1 * a10, vb0 * a01 + vb1 * a11
-                rb0, rb1 = vb0 + mu * a02, vb1 + mu * a12
-                ruu = a02 * rb0 + a12 * rb1 + damp
-                rux0, rux1 = rb0 * a00 + rb1 * a10, rb0 * a01 + rb1 * a11
-                if not ruu > 0.0:
-                    ok = False
-                    break
-                k = -qu / ruu
-                lo, hi = -limit - u[i], limit - u[i]
-                if k <= lo:
-                    k, g0, g1 = lo, 0.0, 0.0
-                elif k >= hi:
-                    k, g0, g1 = hi, 0.0, 0.0
-                else:
-                    g0, g1 = -rux0 / ruu, -rux1 / ruu
-                ks[i] = k
-                gains[i] = (g0, g1)
-                dv1 += k * qu
-                dv2 += 0.5 * k * k * quu
-                vx0 = qx0 + g0 * quu * k + g0 * qu + qux0 * k
-                vx1 = qx1 + g1 * quu * k + g1 * qu + qux1 * k
-                v00 = qxx00 + g0 * quu * g0 + 2.0 * g0 * qux0
-                v01 = qxx01 + g0 * quu * g1 + g0 * qux1 + qux0 * g1
-                v11 = qxx11 + g1 * quu * g1 + 2.0 * g1 * qux1
-                e = target[i] - ths[i]
-                vx0 -= 2.0 * weight[i] * e
-                v00 += 2.0 * weight[i]
-            if ok:
+        while True:                                 # raise mu until the LQ step exists
+            lq = _backward_sweep(jac, ths, u, target, weight, limit, mu, damp)
+            if lq is not None:
                 break
             mu = max(mu_min, 10.0 * mu)
-        # ---- start-state step (free start): minimize vx d + d V d / 2 with q in bounds
-        d0 = d1 = 0.0
-        if free_start:
-            r00, r11 = v00 + mu, v11 + mu
-            det = r00 * r11 - v01 * v01
-            if det > 0.0:
-                d0 = (-vx0 * r11 + v01 * vx1) / det
-                d1 = (-vx1 * r00 + v01 * vx0) / det
-                q_new = x[1] + d1
-                if abs(q_new) > q_max:
-                    d1 = math.copysign(q_max, q_new) - x[1]
-                    d0 = -(vx0 + v01 * d1) / r00
-                dv1 += vx0 * d0 + vx1 * d1
-                dv2 += 0.5 * (v00 * d0 * d0 + 2.0 * v01 * d0 * d1 + v11 * d1 * d1)
-        if -(dv1 + dv2) <= tol * max(cost, 1e-300) and mu <= mu_min:
+        d = _start_step(lq, mu, x, q_max) if free_start else (0.0, 0.0)
+        if -(lq.dv1 + lq.dv2) <= tol * max(cost, 1e-300) and mu <= mu_min:
             break                                   # no predicted decrease left: converged
-        # ---- forward pass with backtracking
-        accepted = False
-        alpha = 1.0
-        while alpha > 1e-3:
-            th, q = x[0] + alpha * d0, x[1] + alpha * d1
-            x_new = (th, q)
-            u_new = [0.0] * n
-            t_new, q_new_l, j_new = [th], [q], []
-            for i in range(n):
-                g0, g1 = gains[i]
-                v = u[i] + alpha * ks[i] + g0 * (th - ths[i]) + g1 * (q - qs[i])
-                u_new[i] = v = min(max(v, -limit), limit)
-                r = _advance_tangent(m, th, q, v + dist[i])
-                th, q = r[0], r[1]
-                t_new.append(th)
-                q_new_l.append(q)
-                j_new.append(r[2:])
-            c_new = _cost(t_new, target, weight)
-            expected = -(alpha * dv1 + alpha * alpha * dv2)
-            if c_new < cost and (cost - c_new) >= 1e-4 * expected:
-                accepted = True
-                break
-            alpha *= 0.5
-        if not accepted:
-            if mu >= 1e6 * wmax or -(dv1 + dv2) <= 1e-12 * cost:
+        found = _line_search(m, x, d, lq, u, ths, qs, dist, target, weight, limit, cost)
+        if found is None:
+            if mu >= 1e6 * wmax or -(lq.dv1 + lq.dv2) <= 1e-12 * cost:
                 break                               # nothing left to gain beyond rounding
             mu = max(1e-6 * wmax, 10.0 * mu)
             continue
+        alpha, c_new, (x, u, ths, qs, jac) = found
         improvement = cost - c_new
-        u, x, ths, qs, jac, cost = u_new, x_new, t_new, q_new_l, j_new, c_new
+        cost = c_new
         mu = 0.0 if alpha == 1.0 else mu
         if improvement <= tol * cost:
             break
@@ -656,6 +706,98 @@ def _coarse_guess(scenario: Scenario, plant: PlantParams, preview: bool
     return expand(cf.torque), expand(cf.torque_itse)
 
 
+# --------------------------------------------------------------------------- the scenario's problem
+
+@dataclass(frozen=True)
+class _Problem:
+    """The pitch-only problem of a scenario on its sample grid t_k = k h, k = 0 .. n-1."""
+
+    m: _Pitch
+    h: float
+    n: int
+    limit: float
+    times: np.ndarray             # t_k
+    targets: np.ndarray           # theta_d(t_k)
+    dist: np.ndarray              # pitch disturbance at t_k, held over [t_k, t_k+1)
+    x_init: Tuple[float, float]   # the scenario's initial pitch and pitch rate
+    q_max: float                  # rate bound of an admissible trajectory (``_rate_bound``)
+
+
+def _problem(scenario: Scenario, plant: PlantParams) -> _Problem:
+    m = _pitch_model(scenario, plant)
+    h, n, limit = scenario.step, scenario.steps, scenario.torque_limit
+    times = h * np.arange(n)
+    targets = np.array([scenario.setpoint(t)[0] for t in times])
+    dist = np.array([scenario.disturbance(t)[1] for t in times])
+    x_init = (float(scenario.initial_euler[1]), float(scenario.initial_omega[1]))
+    q_max = max(_rate_bound(plant, limit, float(np.max(np.abs(dist)))), abs(x_init[1]))
+    return _Problem(m, h, n, limit, times, targets, dist, x_init, q_max)
+
+
+@dataclass(frozen=True)
+class _Changes:
+    """The setpoint changes and the time-optimal manoeuvre of each, from rest at the previous setpoint."""
+
+    at: List[int]                          # first sample of each setpoint (at[0] = 0)
+    starts: List[Tuple[float, float]]      # (pitch, rate) the manoeuvre starts from
+    bang: List[Tuple[float, float]]        # (switch, arrival) times relative to the change; (0, 0) if unreachable
+
+
+def _changes(p: _Problem) -> _Changes:
+    targets = p.targets
+    changes = [0] + [k for k in range(1, p.n) if targets[k] != targets[k - 1]]
+    starts = [p.x_init] + [(float(targets[c - 1]), 0.0) for c in changes[1:]]
+    bang: List[Tuple[float, float]] = []
+    for c, x0 in zip(changes, starts):
+        try:
+            bang.append(_bang_bang(p.m, x0, float(targets[c]), p.limit))
+        except ValueError:
+            bang.append((0.0, 0.0))
+    return _Changes(changes, starts, bang)
+
+
+def _initial_guess(p: _Problem, ch: _Changes, w: _Window) -> np.ndarray:
+    """Window torques of the holding torque with the bang-bang manoeuvre of every change inside."""
+    h, limit = p.h, p.limit
+    tgt, dst = p.targets[w.first:w.stop], p.dist[w.first:w.stop - 1]
+    u_init = np.array([_hold_torque(p.m, tgt[i], dst[i]) for i in range(len(dst))])
+    for j in w.changes:
+        c, (ts, tf) = ch.at[j], ch.bang[j]
+        sign = 1.0 if p.targets[c] >= ch.starts[j][0] else -1.0
+        prof, cover = _zoh_profile((w.first - c) * h, h, len(dst), ts, tf, sign, limit)
+        u_init = prof + (1.0 - cover) * u_init
+    return np.clip(u_init, -limit, limit)
+
+
+def _solve_manoeuvre(p: _Problem, ch: _Changes, w: _Window,
+                     coarse: Optional[Tuple[np.ndarray, np.ndarray]]
+                     ) -> Tuple[Manoeuvre, np.ndarray, np.ndarray, np.ndarray]:
+    """One window's ISE and ITSE minima: (its Manoeuvre, the ISE- and ITSE-optimal torques the
+    feasible sequence uses, the bang-bang initialization)."""
+    m, h, limit, q_max = p.m, p.h, p.limit, p.q_max
+    tgt, dst = p.targets[w.first:w.stop], p.dist[w.first:w.stop - 1]
+    x0 = p.x_init if w.start_state == "initial" else (float(p.targets[w.first - 1]), 0.0)
+    u_init = _initial_guess(p, ch, w)
+    w_ise = np.full(len(tgt), h)
+    w_itse = h * p.times[w.first:w.stop]
+    c_bang = _window_cost(m, x0, u_init, dst, tgt, w_ise)[0]
+    free = w.start_state == "free"
+    g_ise = u_init if coarse is None else coarse[0][w.first:w.stop - 1]
+    c_ise, u_ise, x_ise, it, kkt = _solve_window(m, free, x0, g_ise, dst, tgt, w_ise, limit, q_max)
+    c_itse, u_itse, x_itse, _, _ = _solve_window(m, free, x_ise, u_ise, dst, tgt, w_itse, limit, q_max)
+    if free:
+        # The feasible sequence reaches the window at rest: its torques are the fixed-start
+        # optimum (the free-start one may sit at another start state of (nearly) equal cost).
+        u_ise = _solve_window(m, False, x0, u_ise, dst, tgt, w_ise, limit, q_max)[1]
+        u_itse = _solve_window(m, False, x0, u_itse, dst, tgt, w_itse, limit, q_max)[1]
+    ts, tf = ch.bang[w.changes[-1]]
+    c_last = ch.at[w.changes[-1]] * h
+    man = Manoeuvre(start=w.first * h, stop=w.stop * h, theta_from=x_ise[0], theta_to=float(tgt[-1]),
+                    start_state=w.start_state, ise=c_ise, itse=c_itse, bang_bang_switch=c_last + ts,
+                    bang_bang_arrival=c_last + tf, bang_bang_ise=c_bang, iterations=it, kkt=kkt)
+    return man, u_ise, u_itse, u_init
+
+
 # --------------------------------------------------------------------------- public API
 
 @lru_cache(maxsize=64)
@@ -669,75 +811,30 @@ def actuator_floor(scenario: Scenario, plant: PlantParams = PlantParams(), previ
     """
     _check_pitch_only(scenario)
     plant.validate()
-    m = _pitch_model(scenario, plant)
-    h, n, limit = scenario.step, scenario.steps, scenario.torque_limit
-    times = h * np.arange(n)
-    targets = np.array([scenario.setpoint(t)[0] for t in times])
-    dist = np.array([scenario.disturbance(t)[1] for t in times])
-    x_init = (float(scenario.initial_euler[1]), float(scenario.initial_omega[1]))
-    q_max = max(_rate_bound(plant, limit, float(np.max(np.abs(dist)))), abs(x_init[1]))
-
-    # Time-optimal manoeuvre of every setpoint change, from rest at the previous setpoint.
-    changes = [0] + [k for k in range(1, n) if targets[k] != targets[k - 1]]
-    starts = [x_init] + [(float(targets[c - 1]), 0.0) for c in changes[1:]]
-    bang: List[Tuple[float, float]] = []
-    for c, x0 in zip(changes, starts):
-        try:
-            bang.append(_bang_bang(m, x0, float(targets[c]), limit))
-        except ValueError:
-            bang.append((0.0, 0.0))
-    lengths = [int(math.ceil((tf + SETTLE) / h)) for _, tf in bang]
-    ahead = [int(math.ceil((0.5 * tf + SETTLE) / h)) for _, tf in bang]
-    windows = _windows(changes, lengths, ahead, n, preview)
+    p = _problem(scenario, plant)
+    h, limit = p.h, p.limit
+    ch = _changes(p)
+    lengths = [int(math.ceil((tf + SETTLE) / h)) for _, tf in ch.bang]
+    ahead = [int(math.ceil((0.5 * tf + SETTLE) / h)) for _, tf in ch.bang]
+    windows = _windows(ch.at, lengths, ahead, p.n, preview)
     coarse = _coarse_guess(scenario, plant, preview)
-
-    manoeuvres: List[Manoeuvre] = []
-    ise_u: List[np.ndarray] = []
-    itse_u: List[np.ndarray] = []
-    bang_u: List[np.ndarray] = []
+    solved = [_solve_manoeuvre(p, ch, w, coarse) for w in windows]
+    manoeuvres = [s[0] for s in solved]
     ise_lb = itse_lb = 0.0
-    for w in windows:
-        tgt, dst = targets[w.first:w.stop], dist[w.first:w.stop - 1]
-        x0 = x_init if w.start_state == "initial" else (float(targets[w.first - 1]), 0.0)
-        # Initial guess: holding torque, and the bang-bang manoeuvre of every change inside.
-        u_init = np.array([_hold_torque(m, tgt[i], dst[i]) for i in range(len(dst))])
-        for j in w.changes:
-            c, (ts, tf) = changes[j], bang[j]
-            sign = 1.0 if targets[c] >= starts[j][0] else -1.0
-            prof, cover = _zoh_profile((w.first - c) * h, h, len(dst), ts, tf, sign, limit)
-            u_init = prof + (1.0 - cover) * u_init
-        u_init = np.clip(u_init, -limit, limit)
-        w_ise = np.full(len(tgt), h)
-        w_itse = h * times[w.first:w.stop]
-        c_bang = _window_cost(m, x0, u_init, dst, tgt, w_ise)[0]
-        free = w.start_state == "free"
-        g_ise = u_init if coarse is None else coarse[0][w.first:w.stop - 1]
-        c_ise, u_ise, x_ise, it, kkt = _solve_window(m, free, x0, g_ise, dst, tgt, w_ise, limit, q_max)
-        c_itse, u_itse, x_itse, _, _ = _solve_window(m, free, x_ise, u_ise, dst, tgt, w_itse, limit, q_max)
-        ise_lb += c_ise
-        itse_lb += c_itse
-        if free:
-            # The feasible sequence reaches the window at rest: its torques are the fixed-start
-            # optimum (the free-start one may sit at another start state of (nearly) equal cost).
-            u_ise = _solve_window(m, False, x0, u_ise, dst, tgt, w_ise, limit, q_max)[1]
-            u_itse = _solve_window(m, False, x0, u_itse, dst, tgt, w_itse, limit, q_max)[1]
-        ise_u.append(u_ise)
-        itse_u.append(u_itse)
-        bang_u.append(u_init)
-        ts, tf = bang[w.changes[-1]]
-        c_last = changes[w.changes[-1]] * h
-        manoeuvres.append(Manoeuvre(start=w.first * h, stop=w.stop * h, theta_from=x_ise[0],
-                                    theta_to=float(tgt[-1]), start_state=w.start_state, ise=c_ise,
-                                    itse=c_itse, bang_bang_switch=c_last + ts, bang_bang_arrival=c_last + tf,
-                                    bang_bang_ise=c_bang, iterations=it, kkt=kkt))
+    for man in manoeuvres:
+        ise_lb += man.ise
+        itse_lb += man.itse
 
-    ise_up, _, e_max, seq = _feasible_cost(m, x_init, windows, ise_u, targets, dist, limit)
-    _, itse_up, e_max2, seq_itse = _feasible_cost(m, x_init, windows, itse_u, targets, dist, limit)
-    bang_ise = _feasible_cost(m, x_init, windows, bang_u, targets, dist, limit)[0]
+    def feasible(k: int) -> Tuple[float, float, float, np.ndarray]:
+        return _feasible_cost(p.m, p.x_init, windows, [s[k] for s in solved], p.targets, p.dist, limit)
+
+    ise_up, _, e_max, seq = feasible(1)
+    _, itse_up, e_max2, seq_itse = feasible(2)
+    bang_ise = feasible(3)[0]
     if max(e_max, e_max2) >= math.pi:
         raise RuntimeError("actuator floor: the pitch-only optimum is more than pi from the setpoint "
                            "(the long way round); the bound assumes the short way")
-    d0 = float(targets[0]) - x_init[0]
+    d0 = float(p.targets[0]) - p.x_init[0]
     e0 = abs((d0 + math.pi) % (2.0 * math.pi) - math.pi)
     return Floor(ise=ise_lb, itse=itse_lb, method=_method(preview), preview=preview,
                  ise_trapezoid=max(0.0, ise_lb - 0.5 * h * e0 * e0), itse_trapezoid=itse_lb,
