@@ -443,7 +443,7 @@ def test_exported_directory_runs_in_a_non_python_host(tmp_path, fmu_dir):
     import libcosimpy
     gcc = shutil.which("gcc") or shutil.which("cc")
     libdir = Path(libcosimpy.__file__).parent / "libcosimc"
-    libpython = osp._libpython()
+    libpython = osp.libpython_path()
     if gcc is None or not (libdir / "libcosimc.so").is_file() or not Path(libpython).is_file():
         pytest.skip("needs a C compiler, libcosimpy's libcosimc.so and a shared libpython")
     (tmp_path / "host.c").write_text(_C_HOST)

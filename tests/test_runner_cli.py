@@ -282,7 +282,7 @@ def test_write_is_atomic(tmp_path, monkeypatch):
     results.write_csv(path, names, np.array([[0.0, 1.0], [0.1, 2.0]]))
     before = path.read_bytes()
 
-    real = results._write_csv_rows
+    real = results.write_csv_rows
 
     def crash_midway(f, names_, rows):
         def some_rows():
@@ -293,7 +293,7 @@ def test_write_is_atomic(tmp_path, monkeypatch):
                 yield row
         real(f, names_, some_rows())
 
-    monkeypatch.setattr(results, "_write_csv_rows", crash_midway)
+    monkeypatch.setattr(results, "write_csv_rows", crash_midway)
     big = np.column_stack([np.arange(1000) * 0.1, np.arange(1000.0)])
     with pytest.raises(OSError, match="simulated"):
         results.write_csv(path, names, big)

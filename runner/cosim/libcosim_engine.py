@@ -418,6 +418,6 @@ def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
     meta["engine"] = dict(name=ENGINE, **libcosim_versions())
     text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
     rows = result.data.tolist()
-    results.write_files({csv_path: lambda f: results._write_csv_rows(f, result.names, rows),
+    results.write_files({csv_path: lambda f: results.write_csv_rows(f, result.names, rows),
                          json_path: lambda f: f.write(text)})
     return csv_path, json_path

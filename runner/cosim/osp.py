@@ -306,7 +306,7 @@ non-Python host (e.g. the `cosim` command line, or a C program on libcosimc) mus
 the FMUs' library does not link libpython, and the interpreter it starts must find its standard
 library. Use the Python the FMUs were exported with (Python {platform.python_version()}), e.g.
 
-    LD_PRELOAD={_libpython()} PYTHONHOME={sys.base_prefix} cosim run . --output-dir=results
+    LD_PRELOAD={libpython_path()} PYTHONHOME={sys.base_prefix} cosim run . --output-dir=results
 
 Without LD_PRELOAD the FMUs fail to load (`undefined symbol: _Py_NoneStruct`); without
 PYTHONHOME they fail to instantiate (`No module named 'math'`). Nothing else is needed: the FMUs
@@ -314,7 +314,7 @@ embed their Python code (auvtf, auvtf_fmi, pythonfmu) and use only the standard 
 """
 
 
-def _libpython() -> str:
+def libpython_path() -> str:
     """Path of this interpreter's shared libpython (what a non-Python host must preload)."""
     libdir = sysconfig.get_config_var("LIBDIR") or ""
     name = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY") or "libpython3.so"

@@ -96,7 +96,11 @@ def metadata(result: RunResult, csv_name: str) -> Dict[str, Any]:
     return meta
 
 
-def _write_csv_rows(f: IO[str], names: Sequence[str], rows: Iterable[Sequence[float]]) -> None:
+def write_csv_rows(f: IO[str], names: Sequence[str], rows: Iterable[Sequence[float]]) -> None:
+    """Write the result CSV's text to the open file ``f``: the header ``names``, then one line per
+    row, each value as its ``repr`` (reads back to the identical double). The writer of
+    ``write_csv`` and ``write_result``; another engine's ``write_result`` (libcosim) uses it with
+    ``write_files`` to write the same format."""
     f.write(",".join(names) + "\n")
     for row in rows:
         f.write(",".join(map(repr, row)) + "\n")
@@ -150,7 +154,7 @@ def write_files(contents: Mapping[Path, Any]) -> None:
 
 def write_csv(path: Path | str, names: Sequence[str], data: np.ndarray) -> None:
     """Write one CSV atomically (``names`` header, then the rows of ``data``)."""
-    write_files({Path(path): lambda f: _write_csv_rows(f, names, data.tolist())})
+    write_files({Path(path): lambda f: write_csv_rows(f, names, data.tolist())})
 
 
 def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
@@ -160,7 +164,7 @@ def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
     meta = metadata(result, csv_path.name)
     text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
     write_files({
-        csv_path: lambda f: _write_csv_rows(f, result.names, result.data.tolist()),
+        csv_path: lambda f: write_csv_rows(f, result.names, result.data.tolist()),
         json_path: lambda f: f.write(text),
     })
     if not partial:
