@@ -131,6 +131,7 @@ class Target:
         self.guid = self.md.guid.encode()
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip, modelIdentifier=self.model,
                              instanceName="fuzz")
+        # fmpy's private table: no public API gives its raw FMI functions (its methods raise on Discard and worse).
         self.F = self.fmu._functions
         self.sink = _Sink.shared()
         self.leaked = False                 # an instance could not be freed (after fmi2Fatal)
