@@ -272,15 +272,28 @@ def _simulate(export: Export, scenario: Scenario, names: Sequence[str],
     returning or raising (so libcosim has removed its unpack directory when
     ``_forget_run_leftovers`` runs).
     """
-    from libcosimpy.CosimEnums import CosimVariableType
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
-    from libcosimpy.CosimObserver import CosimObserver
-
     n = scenario.steps
     samples = n + 2
     refs = {inst: {v.name: v.valueReference for v in vs if v.type == "Real"} for inst, vs in variables.items()}
-    # Column -> (instance, variable, sample offset): see the module docstring.
+    sources = _column_sources(names, refs)
+    observed = sorted({(inst, var) for inst, var, _ in sources})
+    run = _Execution(export, log)
+    try:
+        run.load()
+        run.observe(refs, observed, samples)
+        loop_time = run.step(n + 1, progress)
+        values = run.samples(refs, observed, samples)
+    finally:
+        run.release()
+    data = np.empty((n + 1, len(names)), dtype=np.float64)
+    data[:, 0] = [jacobi_time(k, export.step_ns) for k in range(n + 1)]
+    for j, (inst, var, offset) in enumerate(sources, start=1):
+        data[:, j] = values[(inst, var)][offset:offset + n + 1]
+    return data, _probe_parameters(export, variables, log), loop_time
+
+
+def _column_sources(names: Sequence[str], refs: Mapping[str, Mapping[str, int]]) -> List[Tuple[str, str, int]]:
+    """Column -> (instance, variable, sample offset) for the columns after ``time`` (module docstring)."""
     sources: List[Tuple[str, str, int]] = []
     for name in names[1:]:
         inst, _, var = name.partition(".")
@@ -291,67 +304,93 @@ def _simulate(export: Export, scenario: Scenario, names: Sequence[str],
         else:
             src_inst, src_var = RUNNER_SOURCES[var]
             sources.append((src_inst, src_var, 1 if src_inst == SATURATION else 0))
-    observed = sorted({(inst, var) for inst, var, _ in sources})
-    for inst, var in observed:
+    for inst, var in sorted({(inst, var) for inst, var, _ in sources}):
         if var not in refs[inst]:
             raise SimulationError(f"{inst}: the exported FMU has no Real variable {var!r}", instance=inst)
+    return sources
 
-    log_output_level(CosimLogLevel.WARNING)
-    execution = series = reader = None
-    try:
+
+class _Execution:
+    """One libcosim execution of the exported system with its time-series observer.
+
+    The methods reach the libcosim objects only through ``self`` (never a local name), so
+    ``release`` destroys them even while an exception raised by a method propagates.
+    """
+
+    def __init__(self, export: Export, log: _ConsoleLog) -> None:
+        self.export = export
+        self.log = log
+        self.execution: Any = None
+        self.series: Any = None
+        self.index: Dict[str, int] = {}
+
+    def load(self) -> None:
+        """Load the system file; look up every instance's slave index."""
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+        log_output_level(CosimLogLevel.WARNING)
         try:
-            with log:
-                execution = CosimExecution.from_osp_config_file(str(export.system_file))
+            with self.log:
+                self.execution = CosimExecution.from_osp_config_file(str(self.export.system_file))
         except AssertionError:
-            raise SimulationError(f"libcosim cannot load {export.system_file}: {_last_error()}"
-                                  f"{_last_problem(log.records())}") from None
-        index: Dict[str, int] = {}
-        for inst in export.fmus:
-            i = execution.slave_index_from_instance_name(inst)
+            raise SimulationError(f"libcosim cannot load {self.export.system_file}: {_last_error()}"
+                                  f"{_last_problem(self.log.records())}") from None
+        for inst in self.export.fmus:
+            i = self.execution.slave_index_from_instance_name(inst)
             if i is None:
-                raise SimulationError(f"libcosim has no slave named {inst!r} in {export.system_file}")
-            index[inst] = i
-        series = CosimObserver.create_time_series(buffer_size=samples + 1)
-        if not execution.add_observer(series):
+                raise SimulationError(f"libcosim has no slave named {inst!r} in {self.export.system_file}")
+            self.index[inst] = i
+
+    def observe(self, refs: Mapping[str, Mapping[str, int]], observed: Sequence[Tuple[str, str]],
+                samples: int) -> None:
+        """A time-series observer of every ``observed`` (instance, variable), room for ``samples``."""
+        from libcosimpy.CosimEnums import CosimVariableType
+        from libcosimpy.CosimObserver import CosimObserver
+
+        self.series = CosimObserver.create_time_series(buffer_size=samples + 1)
+        if not self.execution.add_observer(self.series):
             raise SimulationError(f"libcosim: cannot add an observer: {_last_error()}")
         for inst, var in observed:
-            if not series.start_time_series(index[inst], refs[inst][var], CosimVariableType.REAL):
+            if not self.series.start_time_series(self.index[inst], refs[inst][var], CosimVariableType.REAL):
                 raise SimulationError(f"libcosim: cannot observe {inst}.{var}: {_last_error()}")
 
+    def step(self, total: int, progress: Optional[ProgressCallback]) -> float:
+        """``total`` steps in about _CHUNKS calls (progress after each); returns the loop's wall time."""
         loop_start = _time.perf_counter()
-        total = n + 1
         chunk = max(1, total // _CHUNKS)
         done = 0
         while done < total:
             count = min(chunk, total - done)
-            with log:
-                ok = execution.step(count)
+            with self.log:
+                ok = self.execution.step(count)
             if not ok:
-                t = execution.status().current_time / 1e9
+                t = self.execution.status().current_time / 1e9
                 raise SimulationError(f"libcosim: the step from t = {t!r} s failed: {_last_error()}"
-                                      f"{_last_problem(log.records())}")
+                                      f"{_last_problem(self.log.records())}")
             done += count
             if progress is not None:
                 progress(done, total)
-        loop_time = _time.perf_counter() - loop_start
+        return _time.perf_counter() - loop_start
 
-        reader = _Samples(series)
-        data = np.empty((n + 1, len(names)), dtype=np.float64)
-        data[:, 0] = [jacobi_time(k, export.step_ns) for k in range(n + 1)]
+    def samples(self, refs: Mapping[str, Mapping[str, int]], observed: Sequence[Tuple[str, str]],
+                samples: int) -> Dict[Tuple[str, str], np.ndarray]:
+        """The ``samples`` values of every observed variable, checked to lie on the grid k * step_ns."""
+        reader = _Samples(self.series)
+        step_ns = self.export.step_ns
         expected = np.arange(samples, dtype=np.int64)
-        cache: Dict[Tuple[str, str], np.ndarray] = {}
+        out: Dict[Tuple[str, str], np.ndarray] = {}
         for inst, var in observed:
-            values, steps, times = reader.read(index[inst], refs[inst][var], samples)
-            if not (np.array_equal(steps, expected) and np.array_equal(times, expected * export.step_ns)):
+            values, steps, times = reader.read(self.index[inst], refs[inst][var], samples)
+            if not (np.array_equal(steps, expected) and np.array_equal(times, expected * step_ns)):
                 raise SimulationError(f"libcosim samples of {inst}.{var} are not on the grid "
-                                      f"k * {export.step_ns} ns")
-            cache[(inst, var)] = values
-        for j, (inst, var, offset) in enumerate(sources, start=1):
-            data[:, j] = cache[(inst, var)][offset:offset + n + 1]
-    finally:
-        with log:  # destroys the execution: libcosim frees the FMUs and its unpack directory
-            execution = series = reader = None
-    return data, _probe_parameters(export, variables, log), loop_time
+                                      f"k * {step_ns} ns")
+            out[(inst, var)] = values
+        return out
+
+    def release(self) -> None:
+        with self.log:  # destroys the execution: libcosim frees the FMUs and its unpack directory
+            self.execution = self.series = None
 
 
 def _probe_parameters(export: Export, variables: Mapping[str, Sequence[Any]],
