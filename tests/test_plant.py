@@ -1,14 +1,13 @@
-"""REMUS100 attitude plant: geometry, conservation laws, convergence order, independent reference."""
+"""REMUS100 attitude plant: geometry, conservation laws, convergence order (the independent
+reference model is in tests/test_independent_plant.py)."""
 
 import math
 
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 
 from auvtf import so3
-from auvtf.plant import (PlantParams, PlantState, Remus100Attitude, derivative, hydro_moments,
-                         initial_state)
+from auvtf.plant import PlantParams, PlantState, Remus100Attitude, hydro_moments, initial_state
 
 H = 0.1   # communication step
 
@@ -88,36 +87,8 @@ def test_integrator_has_fourth_order_convergence():
     assert all(3.6 < p < 4.4 for p in orders), (errors, orders)
 
 
-def dop853_reference(params, steps):
-    y = np.array([1.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
-    out = []
-    for k in range(steps):
-        (ty, tz), (dx, dy, dz) = pitch_through_vertical(k)
-        tau = (dx, ty + dy, tz + dz)
-        sol = solve_ivp(lambda t, s: derivative(params, tuple(s), tau), (0.0, H), y,
-                        method="DOP853", rtol=1e-10, atol=1e-12)
-        y = sol.y[:, -1]
-        out.append(y.copy())
-    return out
-
-
-@pytest.mark.parametrize("roll_mode,internal_step", [("locked", None), ("free", 0.005)])
-def test_matches_dop853_within_1e_6_rad_over_100_s(roll_mode, internal_step):
-    kw = {"roll_mode": roll_mode}
-    if internal_step:
-        kw["max_internal_step"] = internal_step   # free roll is faster: the documented finer step
-    params = PlantParams(**kw)
-    ref = dop853_reference(params, 1000)
-    plant = Remus100Attitude(params, initial_state(roll_mode=roll_mode))
-    worst = 0.0
-    pitch_max = 0.0
-    for k, y in enumerate(ref):
-        plant.step(H, *pitch_through_vertical(k))
-        r_ref = so3.matrix_from_quat(tuple(y[:4] / np.linalg.norm(y[:4])))
-        worst = max(worst, so3.angle_of(so3.matmul_tn(r_ref, plant.state.rotation)))
-        pitch_max = max(pitch_max, math.atan2(-r_ref[2][0], r_ref[0][0]))
-    assert pitch_max > math.radians(90.0)
-    assert worst < 1e-6, worst
+# The trajectory against an independent model of the specification (matrix form, scipy DOP853),
+# roll locked and free: tests/test_independent_plant.py.
 
 
 def test_restoring_moment_sign_and_nominal_model():
