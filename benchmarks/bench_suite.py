@@ -854,18 +854,92 @@ class Suite:
     # ------------------------------------------------------------------------- the report
 
     def report(self) -> str:
-        d = self.data
-        C = self.controllers
-        runs = d["runs"]
-        n = d["steps"]
-        L: List[str] = []
+        """The markdown report of this run (``Report``)."""
+        return Report(self.data, self.sections, self.repeat, self.few, self.controllers).text()
+
+
+def _row(label: str, cells: List[str]) -> str:
+    """One row of a markdown table."""
+    return f"| {label} | " + " | ".join(cells) + " |"
+
+
+def _urow(label: str, vals: List[float], digits: int = 1) -> str:
+    """A table row of per-call costs in seconds, written in microseconds."""
+    return _row(label, [f"{x * 1e6:.{digits}f}" for x in vals])
+
+
+def _table_head(first: str, controllers: Sequence[str]) -> List[str]:
+    """Header and rule of a table with one column per controller."""
+    return [f"| {first} | " + " | ".join(controllers) + " |", "|---" * (len(controllers) + 1) + "|"]
+
+
+class Report:
+    """The markdown report of a suite run's ``data``: one method per section, in ``text``'s order."""
+
+    def __init__(self, data: Dict[str, Any], sections: Dict[str, Dict[str, float]], repeat: int, few: int,
+                 controllers: Sequence[str]) -> None:
+        self.d = data
+        self.sections = sections
+        self.repeat = repeat
+        self.few = few
+        self.C = tuple(controllers)
+        self.n = data["steps"]
+
+    def text(self) -> str:
+        L = self.head()
+        L += self.targets()
+        L += self.whole_runs()
+        L += self.per_step()
+        L += self.where_the_time_goes()
+        L += self.memory()
+        L += self.linearity()
+        L += self.compare()
+        L += self.problems()
+        L += self.suite_sections()
+        return "\n".join(L)
+
+    # -- numbers the sections share ----------------------------------------------------------
+
+    def s(self, c: str, mode: str, key: str = "wall") -> List[float]:
+        """The samples of one whole-run measurement."""
+        return [x[key] for x in self.d["runs"][c][mode]]
+
+    def mw(self, c: str, mode: str, key: str = "wall") -> float:
+        """Their median."""
+        return med(self.s(c, mode, key))
+
+    def fmi_adds(self, c: str, key: str = "loop") -> float:
+        """co-simulation stepping loop - in-process run (wall: the whole simulate call)."""
+        return self.mw(c, "fmpy", key) - self.mw(c, "inproc", "wall" if key == "loop" else key)
+
+    def block(self, c: str, which: str = "") -> float:
+        """FMI time of one run: every call of both FMUs in a replay loop timed as one block (CPU
+        time, as the loops it is subtracted from: robust against load)."""
+        ps = self.d["per_step"]
+        return ps[c][f"{which}plant"]["block_cpu"] + ps[c][f"{which}ctrl"]["block_cpu"]
+
+    def master_own(self, c: str, floor: bool = False) -> float:
+        """The master's own Python per step: its loop's CPU time minus the FMU block."""
+        if floor:
+            return (self.mw(c, "floor", "loop_cpu") - self.block(c, "floor_")) / (self.n + 1)
+        return (self.mw(c, "fmpy", "loop_cpu") - self.block(c)) / (self.n + 1)
+
+    def per_step_loop(self, key: str = "loop") -> Dict[str, float]:
+        """Median stepping-loop time per step of each linearity factor."""
+        return {f: med([x[key] / x["steps"] for x in xs]) for f, xs in self.d["linearity"].items()}
+
+    # -- the sections ---------------------------------------------------------------------------
+
+    def head(self) -> List[str]:
+        """Title, the machine, and a warning when other processes competed for the CPUs."""
+        d = self.d
         m = d["machine"]
         v = d["versions"]
         cpu = d["cpu"]
         busy = cpu["other_cpus"]
-        L += ["# Benchmark results", "",
-              f"`python benchmarks/bench_suite.py{' --quick' if d['quick'] else ''} --repeat {d['repeat']}`, "
-              f"started {d['started']}, {d['total_seconds']:.0f} s; commit {d['git']}.", ""]
+        L = ["# Benchmark results", "",
+             f"`python benchmarks/bench_suite.py{' --quick' if d['quick'] else ''} --repeat {d['repeat']}`, "
+             f"started {d['started']}, {d['total_seconds']:.0f} s; commit {d['git']}.", ""]
         L += ["## Machine", "",
               f"- CPU: {m['model']}" + (f", {float(m['mhz']):.0f} MHz" if m.get('mhz') else "")
               + (f", cache {m['cache']}" if m.get("cache") else ""),
@@ -885,27 +959,20 @@ class Suite:
                      if noisy else "")
                   + ". Runs compete for CPU with them, so these medians are too high (and `compare`, "
                   "which uses every CPU, most of all). Rerun on an idle machine for reference numbers.", ""]
+        return L
 
-        def s(c: str, mode: str, key: str = "wall") -> List[float]:
-            return [x[key] for x in runs[c][mode]]
-
-        def mw(c: str, mode: str, key: str = "wall") -> float:
-            return med(s(c, mode, key))
-
-        def fmi_adds(c: str, key: str = "loop") -> float:
-            """co-simulation stepping loop - in-process run (wall: the whole simulate call)."""
-            return mw(c, "fmpy", key) - mw(c, "inproc", "wall" if key == "loop" else key)
-
-        # --- targets
-        L += ["## Targets", "", "| target | measured | verdict |", "|---|---|---|"]
+    def targets(self) -> List[str]:
+        """The speed and memory targets with their verdicts."""
+        d, C, n, mw = self.d, self.C, self.n, self.mw
+        L = ["## Targets", "", "| target | measured | verdict |", "|---|---|---|"]
         if "proposed" in C:
             w = mw("proposed", "fmpy")
             L.append(f"| Scenario 1 ({n} steps) through the FMUs, proposed controller: wall <= {TARGET_WALL} s "
                      f"| {w:.3f} s (`RunResult.wall_time`, median of {self.repeat}; CPU time of the call "
                      f"{mw('proposed', 'fmpy', 'cpu'):.3f} s) | {verdict(w <= TARGET_WALL)} |")
         for c in C:
-            adds, fl = fmi_adds(c), mw(c, "floor", "loop")
-            adds_cpu, fl_cpu = fmi_adds(c, "loop_cpu"), mw(c, "floor", "loop_cpu")
+            adds, fl = self.fmi_adds(c), mw(c, "floor", "loop")
+            adds_cpu, fl_cpu = self.fmi_adds(c, "loop_cpu"), mw(c, "floor", "loop_cpu")
             L.append(f"| {c}: FMI adds (co-sim loop - in-process) <= {TARGET_FMI_OVER_FLOOR:g} x call floor "
                      f"| {adds:.3f} s vs floor {fl:.3f} s = {adds / fl:.2f} x (CPU time: {adds_cpu:.3f} / "
                      f"{fl_cpu:.3f} = {adds_cpu / fl_cpu:.2f} x) | {verdict(adds <= TARGET_FMI_OVER_FLOOR * fl)} |")
@@ -922,50 +989,55 @@ class Suite:
         mem = d["memory"]["fmpy"]["maxrss_kib"] * 1024
         L.append(f"| peak memory of one run <= 200 MB | {mem / 1e6:.0f} MB peak RSS "
                  f"(fmpy, proposed, child process) | {verdict(mem <= TARGET_PEAK_BYTES)} |")
-        lin = d["linearity"]
-        per = {f: med([x["loop"] / x["steps"] for x in xs]) for f, xs in lin.items()}
-        per_cpu = {f: med([x["loop_cpu"] / x["steps"] for x in xs]) for f, xs in lin.items()}
+        L.append(self.linearity_target())
+        L.append("")
+        return L
+
+    def linearity_target(self) -> str:
+        """The target row on the growth with simulated time."""
+        lin = self.d["linearity"]
+        per, per_cpu = self.per_step_loop(), self.per_step_loop("loop_cpu")
         ratios = {f: per[f] / per["1"] for f in per if f != "1"}
         ok = all(abs(r - 1.0) <= LINEAR_TOLERANCE for r in ratios.values())
-        L.append("| cost grows linearly with simulated time (per-step time within "
-                 f"+-{LINEAR_TOLERANCE:.0%} of 1x) | " + ", ".join(f"{f}x: {r:.2f}" for f, r in ratios.items())
-                 + " x the 1x per-step time (CPU time: "
-                 + ", ".join(f"{f}x: {per_cpu[f] / per_cpu['1']:.2f}" for f in ratios)
-                 + "; within the longest run, last quarter / second quarter: "
-                 + f"{med([x['late_over_early'] for x in lin[max(lin, key=int)]]):.2f}) | {verdict(ok)} |")
-        L.append("")
+        return ("| cost grows linearly with simulated time (per-step time within "
+                f"+-{LINEAR_TOLERANCE:.0%} of 1x) | " + ", ".join(f"{f}x: {r:.2f}" for f, r in ratios.items())
+                + " x the 1x per-step time (CPU time: "
+                + ", ".join(f"{f}x: {per_cpu[f] / per_cpu['1']:.2f}" for f in ratios)
+                + "; within the longest run, last quarter / second quarter: "
+                + f"{med([x['late_over_early'] for x in lin[max(lin, key=int)]]):.2f}) | {verdict(ok)} |")
 
-        # --- whole runs
-        L += ["## Scenario 1, whole runs", "",
-              f"Seconds, median (min-max) of {self.repeat} run(s), {n} steps; the modes are interleaved.", "",
-              "| measurement | " + " | ".join(C) + " |", "|---" * (len(C) + 1) + "|"]
-
-        def row(label: str, cells: List[str]) -> None:
-            L.append(f"| {label} | " + " | ".join(cells) + " |")
-
-        row("in-process `auvtf.closed_loop.simulate`", [spread(s(c, "inproc")) for c in C])
-        row("... its loop, CPU time", [spread(s(c, "inproc", "loop_cpu")) for c in C])
-        row("fmpy co-simulation: wall (`RunResult.wall_time`)", [spread(s(c, "fmpy")) for c in C])
-        row("fmpy co-simulation: stepping loop (`loop_time`)", [spread(s(c, "fmpy", "loop")) for c in C])
-        row("... stepping loop, CPU time", [spread(s(c, "fmpy", "loop_cpu")) for c in C])
-        row("fmpy co-simulation, Jacobi: stepping loop", [spread(s(c, "fmpy_jacobi", "loop")) for c in C])
-        row("libcosim (`run_libcosim`): wall", [spread(s(c, "libcosim")) for c in C])
-        row("libcosim: stepping (`execution.step`)", [spread(s(c, "libcosim", "loop")) for c in C])
-        row("... stepping, CPU time (all threads)", [spread(s(c, "libcosim", "loop_cpu")) for c in C])
-        row("FMI call floor: wall (same master, trivial FMUs)", [spread(s(c, "floor")) for c in C])
-        row("FMI call floor: stepping loop", [spread(s(c, "floor", "loop")) for c in C])
-        row("... stepping loop, CPU time", [spread(s(c, "floor", "loop_cpu")) for c in C])
-        row("FMI adds = fmpy loop - in-process", [f"{fmi_adds(c):.3f}" for c in C])
-        row("FMI adds / call floor", [f"{fmi_adds(c) / mw(c, 'floor', 'loop'):.2f}" for c in C])
-        row("... the same in CPU time", [f"{fmi_adds(c, 'loop_cpu') / mw(c, 'floor', 'loop_cpu'):.2f}" for c in C])
-        row("libcosim wall / fmpy wall", [f"{mw(c, 'libcosim') / mw(c, 'fmpy'):.2f}" for c in C])
-        e2e = d["e2e"]
-        row(f"`python -m runner run scenario1` end to end (process, median of {self.few})",
-            [spread([x["wall"] for x in e2e[c]]) for c in C])
-        row("... of which `simulate()` (its printed wall time)",
-            [spread([x["simulate_wall"] for x in e2e[c] if x["simulate_wall"] is not None]) for c in C])
-        row("CPU / wall of the fmpy runs (1.00 = never waited for a CPU)",
-            [f"{med([x['cpu'] / x['outer'] for x in runs[c]['fmpy']]):.2f}" for c in C])
+    def whole_runs(self) -> List[str]:
+        """Scenario 1 whole runs: every mode's spread, the derived ratios, the end-to-end process."""
+        C, s, mw, runs = self.C, self.s, self.mw, self.d["runs"]
+        L = ["## Scenario 1, whole runs", "",
+             f"Seconds, median (min-max) of {self.repeat} run(s), {self.n} steps; the modes are interleaved.", ""]
+        L += _table_head("measurement", C)
+        for label, mode, key in (
+                ("in-process `auvtf.closed_loop.simulate`", "inproc", "wall"),
+                ("... its loop, CPU time", "inproc", "loop_cpu"),
+                ("fmpy co-simulation: wall (`RunResult.wall_time`)", "fmpy", "wall"),
+                ("fmpy co-simulation: stepping loop (`loop_time`)", "fmpy", "loop"),
+                ("... stepping loop, CPU time", "fmpy", "loop_cpu"),
+                ("fmpy co-simulation, Jacobi: stepping loop", "fmpy_jacobi", "loop"),
+                ("libcosim (`run_libcosim`): wall", "libcosim", "wall"),
+                ("libcosim: stepping (`execution.step`)", "libcosim", "loop"),
+                ("... stepping, CPU time (all threads)", "libcosim", "loop_cpu"),
+                ("FMI call floor: wall (same master, trivial FMUs)", "floor", "wall"),
+                ("FMI call floor: stepping loop", "floor", "loop"),
+                ("... stepping loop, CPU time", "floor", "loop_cpu")):
+            L.append(_row(label, [spread(s(c, mode, key)) for c in C]))
+        L.append(_row("FMI adds = fmpy loop - in-process", [f"{self.fmi_adds(c):.3f}" for c in C]))
+        L.append(_row("FMI adds / call floor", [f"{self.fmi_adds(c) / mw(c, 'floor', 'loop'):.2f}" for c in C]))
+        L.append(_row("... the same in CPU time",
+                      [f"{self.fmi_adds(c, 'loop_cpu') / mw(c, 'floor', 'loop_cpu'):.2f}" for c in C]))
+        L.append(_row("libcosim wall / fmpy wall", [f"{mw(c, 'libcosim') / mw(c, 'fmpy'):.2f}" for c in C]))
+        e2e = self.d["e2e"]
+        L.append(_row(f"`python -m runner run scenario1` end to end (process, median of {self.few})",
+                      [spread([x["wall"] for x in e2e[c]]) for c in C]))
+        L.append(_row("... of which `simulate()` (its printed wall time)",
+                      [spread([x["simulate_wall"] for x in e2e[c] if x["simulate_wall"] is not None]) for c in C]))
+        L.append(_row("CPU / wall of the fmpy runs (1.00 = never waited for a CPU)",
+                      [f"{med([x['cpu'] / x['outer'] for x in runs[c]['fmpy']]):.2f}" for c in C]))
         imp = med([x["wall"] for x in e2e["imports"]])
         L += ["", f"Interpreter start + `import runner.cli, runner.cosim.master, ...` alone: {imp:.3f} s; the rest of the "
               "end-to-end time beyond `simulate()` is the FMU staleness check (digests of the sources), "
@@ -973,54 +1045,32 @@ class Suite:
         if any(x.get("rebuilt") for c in C for x in e2e[c]):
             L.append("Note: an end-to-end run rebuilt FMUs (the sources changed during the suite); its time includes the build.")
         L.append("")
+        return L
 
-        # --- per step
-        ps = d["per_step"]
-        us = 1e6
-        L += ["## Per-step costs", "",
-              "Microseconds per call, mean over one Scenario 1 trajectory (FMUs replayed with the recorded "
-              f"inputs through raw FMI calls, like the master), median of {self.few} pass(es).", "",
-              "| per step | " + " | ".join(C) + " |", "|---" * (len(C) + 1) + "|"]
-
-        def urow(label: str, vals: List[float], digits: int = 1) -> None:
-            row(label, [f"{x * us:.{digits}f}" for x in vals])
-
-        urow("in-process: plant.step (RK4)", [ps[c]["inproc"]["plant_step"] for c in C])
-        urow("in-process: plant.outputs", [ps[c]["inproc"]["plant_outputs"] for c in C])
-        urow("in-process: controller.step", [ps[c]["inproc"]["controller_step"] for c in C])
-        urow("in-process: everything else (setpoint, saturation, disturbance, row)",
-             [mw(c, "inproc", "loop_cpu") / (n + 1) - ps[c]["inproc"]["plant_step"] * n / (n + 1)
-              - ps[c]["inproc"]["plant_outputs"] - ps[c]["inproc"]["controller_step"] for c in C])
-        urow("in-process: total per step (loop CPU time / steps)", [mw(c, "inproc", "loop_cpu") / (n + 1) for c in C])
-        urow("plant FMU: fmi2DoStep", [ps[c]["plant"]["step"] for c in C])
-        urow("plant FMU: fmi2SetReal (5) + fmi2GetReal (22)", [ps[c]["plant"]["set"] + ps[c]["plant"]["get"] for c in C])
-        urow("controller FMU: fmi2DoStep", [ps[c]["ctrl"]["step"] for c in C])
-        urow("controller FMU: fmi2SetReal (16) + fmi2GetReal (outputs)",
-             [ps[c]["ctrl"]["set"] + ps[c]["ctrl"]["get"] for c in C])
-        urow("glue in plant doStep (doStep - step - outputs)",
-             [ps[c]["plant"]["step"] - ps[c]["inproc"]["plant_step"] - ps[c]["inproc"]["plant_outputs"] for c in C])
-        urow("glue in controller doStep (doStep - controller.step)",
-             [ps[c]["ctrl"]["step"] - ps[c]["inproc"]["controller_step"] for c in C])
-        urow("floor plant FMU: fmi2DoStep", [ps[c]["floor_plant"]["step"] for c in C])
-        urow("floor plant FMU: fmi2SetReal + fmi2GetReal",
-             [ps[c]["floor_plant"]["set"] + ps[c]["floor_plant"]["get"] for c in C])
-        urow("floor controller FMU: fmi2DoStep", [ps[c]["floor_ctrl"]["step"] for c in C])
-        urow("floor controller FMU: fmi2SetReal + fmi2GetReal",
-             [ps[c]["floor_ctrl"]["set"] + ps[c]["floor_ctrl"]["get"] for c in C])
-
-        # FMI time of one run: every call of both FMUs in a replay loop timed as one block (CPU
-        # time, as the loops it is subtracted from: robust against load).
-        def block(c: str, which: str = "") -> float:
-            return ps[c][f"{which}plant"]["block_cpu"] + ps[c][f"{which}ctrl"]["block_cpu"]
-
-        master_floor = {c: (mw(c, "floor", "loop_cpu") - block(c, "floor_")) / (n + 1) for c in C}
-        master_real = {c: (mw(c, "fmpy", "loop_cpu") - block(c)) / (n + 1) for c in C}
-        urow("all FMI calls of a step, as one block (real FMUs; CPU time)", [block(c) / (n + 1) for c in C])
-        urow("all FMI calls of a step, as one block (floor FMUs; CPU time)", [block(c, "floor_") / (n + 1) for c in C])
-        urow("master's own Python per step (floor loop - floor FMU block)", [master_floor[c] for c in C])
-        urow("master's own Python per step (fmpy loop - real FMU block)", [master_real[c] for c in C])
-        urow("fmpy co-simulation loop per step (CPU time)", [mw(c, "fmpy", "loop_cpu") / (n + 1) for c in C])
-        urow("fmpy co-simulation loop per step (wall)", [mw(c, "fmpy", "loop") / (n + 1) for c in C])
+    def per_step(self) -> List[str]:
+        """Per-step costs: per-call means of the models, the FMI calls and the master."""
+        C, n, mw, ps = self.C, self.n, self.mw, self.d["per_step"]
+        L = ["## Per-step costs", "",
+             "Microseconds per call, mean over one Scenario 1 trajectory (FMUs replayed with the recorded "
+             f"inputs through raw FMI calls, like the master), median of {self.few} pass(es).", ""]
+        L += _table_head("per step", C)
+        L += [_urow("in-process: plant.step (RK4)", [ps[c]["inproc"]["plant_step"] for c in C]),
+              _urow("in-process: plant.outputs", [ps[c]["inproc"]["plant_outputs"] for c in C]),
+              _urow("in-process: controller.step", [ps[c]["inproc"]["controller_step"] for c in C]),
+              _urow("in-process: everything else (setpoint, saturation, disturbance, row)",
+                    [mw(c, "inproc", "loop_cpu") / (n + 1) - ps[c]["inproc"]["plant_step"] * n / (n + 1)
+                     - ps[c]["inproc"]["plant_outputs"] - ps[c]["inproc"]["controller_step"] for c in C]),
+              _urow("in-process: total per step (loop CPU time / steps)",
+                    [mw(c, "inproc", "loop_cpu") / (n + 1) for c in C])]
+        L += self.fmu_call_rows()
+        L += [_urow("all FMI calls of a step, as one block (real FMUs; CPU time)", [self.block(c) / (n + 1) for c in C]),
+              _urow("all FMI calls of a step, as one block (floor FMUs; CPU time)",
+                    [self.block(c, "floor_") / (n + 1) for c in C]),
+              _urow("master's own Python per step (floor loop - floor FMU block)",
+                    [self.master_own(c, floor=True) for c in C]),
+              _urow("master's own Python per step (fmpy loop - real FMU block)", [self.master_own(c) for c in C]),
+              _urow("fmpy co-simulation loop per step (CPU time)", [mw(c, "fmpy", "loop_cpu") / (n + 1) for c in C]),
+              _urow("fmpy co-simulation loop per step (wall)", [mw(c, "fmpy", "loop") / (n + 1) for c in C])]
         L += ["", "In-process, once per run: the row-to-column transposition at the end of `simulate`: "
               + ", ".join(f"{c} {ps[c]['inproc']['columns_once'] * 1e3:.0f} ms" for c in C) + "."]
         bad = [c for c in C if ps[c]["replay_error"] > 1e-9]
@@ -1031,10 +1081,33 @@ class Suite:
         L.append(f"Per-call means leave out calls longer than {PREEMPTED:g} x their median (preempted); "
                  f"at most {pre:.2%} of the calls of any kind were left out.")
         L.append("")
+        return L
 
-        # --- where the time goes
-        L += ["## Where the time goes (fmpy co-simulation loop, per step)", "",
-              "| part | " + " | ".join(C) + " |", "|---" * (len(C) + 1) + "|"]
+    def fmu_call_rows(self) -> List[str]:
+        """Per-step rows of the FMU calls (real and floor FMUs) and the glue inside doStep."""
+        C, ps = self.C, self.d["per_step"]
+        return [
+            _urow("plant FMU: fmi2DoStep", [ps[c]["plant"]["step"] for c in C]),
+            _urow("plant FMU: fmi2SetReal (5) + fmi2GetReal (22)", [ps[c]["plant"]["set"] + ps[c]["plant"]["get"] for c in C]),
+            _urow("controller FMU: fmi2DoStep", [ps[c]["ctrl"]["step"] for c in C]),
+            _urow("controller FMU: fmi2SetReal (16) + fmi2GetReal (outputs)",
+                  [ps[c]["ctrl"]["set"] + ps[c]["ctrl"]["get"] for c in C]),
+            _urow("glue in plant doStep (doStep - step - outputs)",
+                  [ps[c]["plant"]["step"] - ps[c]["inproc"]["plant_step"] - ps[c]["inproc"]["plant_outputs"] for c in C]),
+            _urow("glue in controller doStep (doStep - controller.step)",
+                  [ps[c]["ctrl"]["step"] - ps[c]["inproc"]["controller_step"] for c in C]),
+            _urow("floor plant FMU: fmi2DoStep", [ps[c]["floor_plant"]["step"] for c in C]),
+            _urow("floor plant FMU: fmi2SetReal + fmi2GetReal",
+                  [ps[c]["floor_plant"]["set"] + ps[c]["floor_plant"]["get"] for c in C]),
+            _urow("floor controller FMU: fmi2DoStep", [ps[c]["floor_ctrl"]["step"] for c in C]),
+            _urow("floor controller FMU: fmi2SetReal + fmi2GetReal",
+                  [ps[c]["floor_ctrl"]["set"] + ps[c]["floor_ctrl"]["get"] for c in C])]
+
+    def where_the_time_goes(self) -> List[str]:
+        """The fmpy loop's CPU time per step split into model, glue, get/set and master."""
+        C, n, ps = self.C, self.n, self.d["per_step"]
+        L = ["## Where the time goes (fmpy co-simulation loop, per step)", ""]
+        L += _table_head("part", C)
         parts: Dict[str, Dict[str, float]] = {c: {} for c in C}
         for c in C:
             p, q, ip = ps[c]["plant"], ps[c]["ctrl"], ps[c]["inproc"]
@@ -1044,21 +1117,24 @@ class Suite:
             parts[c]["glue inside the plant doStep"] = (p["step"] - ip["plant_step"] - ip["plant_outputs"]) * k
             parts[c]["glue inside the controller doStep"] = q["step"] - ip["controller_step"]
             parts[c]["fmi2Get/SetReal (4 calls)"] = p["get"] + (p["set"]) * k + q["set"] + q["get"]
-            parts[c]["master's own Python"] = master_real[c]
-        tot = {c: mw(c, "fmpy", "loop_cpu") / (n + 1) for c in C}
+            parts[c]["master's own Python"] = self.master_own(c)
+        tot = {c: self.mw(c, "fmpy", "loop_cpu") / (n + 1) for c in C}
         for label in parts[C[0]]:
-            row(label, [f"{parts[c][label] * us:.1f} ({parts[c][label] / tot[c]:.0%})" for c in C])
-        row("**total (loop CPU time / steps)**", [f"**{tot[c] * us:.1f}**" for c in C])
+            L.append(_row(label, [f"{parts[c][label] * 1e6:.1f} ({parts[c][label] / tot[c]:.0%})" for c in C]))
+        L.append(_row("**total (loop CPU time / steps)**", [f"**{tot[c] * 1e6:.1f}**" for c in C]))
         L += ["", "Microseconds per step (share of the loop). Model and glue from the per-call means above, the "
               "master's own Python as the loop's CPU time minus the FMU calls timed as one block; so the parts "
               "need not add up exactly to the total."]
         L.append("")
+        return L
 
-        # --- memory
+    def memory(self) -> List[str]:
+        """Peak memory of one run per mode, of the end-to-end process and of ``compare``."""
+        d, C = self.d, self.C
         mm = d["memory"]
-        L += ["## Peak memory of one run (Scenario 1, proposed, fresh child process)", "",
-              "| run | peak RSS (ru_maxrss of the child) | its own VmHWM | RSS after the imports, before the run "
-              "| result array |", "|---|---|---|---|---|"]
+        L = ["## Peak memory of one run (Scenario 1, proposed, fresh child process)", "",
+             "| run | peak RSS (ru_maxrss of the child) | its own VmHWM | RSS after the imports, before the run "
+             "| result array |", "|---|---|---|---|---|"]
         for key, label in (("inproc", "in-process `closed_loop.simulate`"), ("fmpy", "fmpy co-simulation"),
                            ("libcosim", "libcosim")):
             x = mm[key]
@@ -1069,23 +1145,28 @@ class Suite:
         if "fmpy_traced" in mm:
             L.append(f"Python heap of the fmpy run (tracemalloc peak, started after the imports): "
                      f"{mm['fmpy_traced']['traced_peak'] / 2**20:.1f} MiB.")
-        e2e_rss = med([x["maxrss_kib"] for c in C for x in e2e[c]]) / 1024
+        e2e_rss = med([x["maxrss_kib"] for c in C for x in d["e2e"][c]]) / 1024
         L.append(f"`python -m runner run scenario1` (whole process): {e2e_rss:.1f} MiB peak RSS.")
         if d.get("compare"):
             L.append(f"`compare`: {med([x['maxrss_kib'] for x in d['compare']]) / 1024:.1f} MiB "
                      "(largest of its processes).")
         L.append("")
+        return L
 
-        # --- linearity
-        L += ["## Growth with simulated time (fmpy, proposed)", "",
-              "| duration | steps | wall (s) | stepping loop (s) | loop per step (us) | per step / 1x "
-              "| loop CPU per step (us) | CPU per step / 1x | within the run: last / second quarter |",
-              "|---|---|---|---|---|---|---|---|---|"]
+    def linearity(self) -> List[str]:
+        """Growth with simulated time: per-step loop time at each duration factor."""
+        d = self.d
+        lin = d["linearity"]
+        per, per_cpu = self.per_step_loop(), self.per_step_loop("loop_cpu")
+        L = ["## Growth with simulated time (fmpy, proposed)", "",
+             "| duration | steps | wall (s) | stepping loop (s) | loop per step (us) | per step / 1x "
+             "| loop CPU per step (us) | CPU per step / 1x | within the run: last / second quarter |",
+             "|---|---|---|---|---|---|---|---|---|"]
         for f, xs in lin.items():
             st = xs[0]["steps"]
             L.append(f"| {f} x {d['stop_time']:g} s | {st} | {spread([x['wall'] for x in xs])} | "
-                     f"{spread([x['loop'] for x in xs])} | {per[f] * us:.1f} | {per[f] / per['1']:.2f} "
-                     f"| {per_cpu[f] * us:.1f} | {per_cpu[f] / per_cpu['1']:.2f} "
+                     f"{spread([x['loop'] for x in xs])} | {per[f] * 1e6:.1f} | {per[f] / per['1']:.2f} "
+                     f"| {per_cpu[f] * 1e6:.1f} | {per_cpu[f] / per_cpu['1']:.2f} "
                      f"| {med([x['late_over_early'] for x in xs]):.2f} |")
         L += ["", "Medians of the interleaved repeats; the last column is the CPU time per step of the "
               "last quarter of a run over that of its second quarter. On this virtual machine identical "
@@ -1097,26 +1178,34 @@ class Suite:
             L.append("")
             L.append("(`--quick`: 16x skipped.)")
         L.append("")
+        return L
 
-        # --- compare
-        if d.get("compare"):
-            cm = d["compare"]
-            L += [f"## `python -m runner compare` (median of {len(cm)})", ""]
-            if all("runs_time" in x for x in cm):
-                w, rt, an, su = (med([x[k] for x in cm]) for k in ("wall", "runs_time", "analysis", "startup"))
-                L += ["| part | seconds | share |", "|---|---|---|",
-                      f"| the {cm[0]['runs']} co-simulations ({cm[0]['steps']} steps on {cm[0]['processes']} processes) "
-                      f"| {rt:.1f} | {rt / w:.0%} |",
-                      f"| metrics, figures, report.md | {an:.1f} | {an / w:.0%} |",
-                      f"| interpreter, imports, FMU staleness check | {su:.1f} | {su / w:.0%} |",
-                      f"| **total (process wall)** | **{w:.1f}** | |"]
-            else:
-                L.append(f"wall {spread([x['wall'] for x in cm], digits=1)} s (its summary line was not found, "
-                         "so no breakdown)")
-            if any(x.get("rebuilt") for x in cm):
-                L.append("Note: a compare run rebuilt FMUs (sources changed during the suite).")
-            L.append("")
+    def compare(self) -> List[str]:
+        """``python -m runner compare``: its wall time split by its summary line (if it ran)."""
+        cm = self.d.get("compare")
+        if not cm:
+            return []
+        L = [f"## `python -m runner compare` (median of {len(cm)})", ""]
+        if all("runs_time" in x for x in cm):
+            w, rt, an, su = (med([x[k] for x in cm]) for k in ("wall", "runs_time", "analysis", "startup"))
+            L += ["| part | seconds | share |", "|---|---|---|",
+                  f"| the {cm[0]['runs']} co-simulations ({cm[0]['steps']} steps on {cm[0]['processes']} processes) "
+                  f"| {rt:.1f} | {rt / w:.0%} |",
+                  f"| metrics, figures, report.md | {an:.1f} | {an / w:.0%} |",
+                  f"| interpreter, imports, FMU staleness check | {su:.1f} | {su / w:.0%} |",
+                  f"| **total (process wall)** | **{w:.1f}** | |"]
+        else:
+            L.append(f"wall {spread([x['wall'] for x in cm], digits=1)} s (its summary line was not found, "
+                     "so no breakdown)")
+        if any(x.get("rebuilt") for x in cm):
+            L.append("Note: a compare run rebuilt FMUs (sources changed during the suite).")
+        L.append("")
+        return L
 
+    def problems(self) -> List[str]:
+        """End-to-end runs that crashed at exit, and failed (retried) attempts."""
+        d = self.d
+        L: List[str] = []
         if d["exit_crashes"]:
             total = sum(len(v) for k, v in d["e2e"].items() if k != "imports")
             L += [f"## Crashes at exit ({len(d['exit_crashes'])} of {total} end-to-end runs)", "",
@@ -1129,13 +1218,15 @@ class Suite:
             L += [f"## Failed attempts ({len(d['failures'])}, retried)", ""]
             L += [f"- {f}" for f in d["failures"]]
             L.append("")
+        return L
 
-        # --- sections
-        L += ["## Suite sections", "", "| section | seconds | other processes (CPUs) |", "|---|---|---|"]
+    def suite_sections(self) -> List[str]:
+        """How long each section of the suite took and how busy the machine was meanwhile."""
+        L = ["## Suite sections", "", "| section | seconds | other processes (CPUs) |", "|---|---|---|"]
         for name, x in self.sections.items():
             L.append(f"| {name} | {x['seconds']:.1f} | {x['other_cpus']:.2f} |")
         L.append("")
-        return "\n".join(L)
+        return L
 
 
 def write_atomic(path: Path, text: str) -> None:
