@@ -198,3 +198,16 @@ def test_sign_modes_are_documented_in_the_parameter():
     desc = {f.name: f.metadata["description"] for f in fields(ProposedParams)}["eps_sign"]
     for mode in EPS_SIGN_MODES:
         assert repr(mode) in desc
+
+
+def test_moment_estimate_ignores_a_time_gap_longer_than_the_integration_budget():
+    """A gap (t jumps by more than MAX_INTERNAL_STEPS sub-steps) keeps the estimate unchanged
+    instead of integrating the nominal plant over it; one sample shorter than the gap updates it."""
+    from auvtf.plant import MAX_INTERNAL_STEPS, PlantParams
+    from auvtf.predictor import DelayPredictor
+    pred = DelayPredictor(2, 15.0, 0.5)
+    y0 = (1.0, 0.0, 0.0, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 0.0)
+    y1 = (1.0, 0.0, 0.0, 0.0, 0.0, 0.2, 0.0, 0.0, 0.0, 0.0)
+    gap = MAX_INTERNAL_STEPS * PlantParams().max_internal_step * 1.001
+    assert pred.moment_estimate((0.3, -0.2), y0, y1, (1.0, 0.0), gap) == (0.3, -0.2)
+    assert pred.moment_estimate((0.3, -0.2), y0, y1, (1.0, 0.0), 0.1) != (0.3, -0.2)

@@ -246,6 +246,10 @@ def test_controller_step_limit_with_the_delay_predictor(open_, name):
     delayed.set(**good)
     assert "must be <= 666.66" in rejected(delayed, 0.0, 3000.0)
     delayed.fmu.doStep(0.0, 0.1)
+    # A gap in the master's time (accepted) is not an interval to integrate: the predictor keeps
+    # its moment estimate (fuzz: doStep(t = 1e6) after t = 0.1 never returned).
+    delayed.fmu.doStep(1e6, 0.1)
+    assert all(map(math.isfinite, delayed.get("tau_y_cmd", "tau_z_cmd")))
 
 
 # ---------------------------------------------------------------------------------- parameters, life cycle

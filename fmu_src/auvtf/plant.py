@@ -259,6 +259,11 @@ def locked_roll_rk4(params: PlantParams) -> Callable[[Sequence[float], Vec3, flo
     return steps
 
 
+#: Most RK4 sub-steps one interval may take: bounds the plant FMU's communication step (h <=
+#: MAX_INTERNAL_STEPS * max_internal_step, 2000 s by default) and what the delay predictor integrates.
+MAX_INTERNAL_STEPS = 100_000
+
+
 def internal_steps(h: float, max_internal_step: float) -> int:
     """Number of equal RK4 sub-steps for a communication step h (none longer than the maximum)."""
     return max(1, math.ceil(h / max_internal_step - 1e-9))

@@ -37,7 +37,7 @@ from __future__ import annotations
 from typing import Sequence, Tuple
 
 from . import so3
-from .plant import PlantParams, stepper
+from .plant import MAX_INTERNAL_STEPS, PlantParams, stepper
 from .scenario import clip_torque
 from .signals import Vec2
 from .so3 import Mat3, Vec3
@@ -60,6 +60,7 @@ class DelayPredictor:
         self.nominal = nominal
         self._step = stepper(nominal)
         self._locked = nominal.roll_mode == "locked"
+        self.longest_interval = MAX_INTERNAL_STEPS * nominal.max_internal_step
 
     def state_of(self, rotation: Mat3, omega: Vec3) -> State:
         """The nominal model's state for a measured sample (roll rate 0 with roll locked)."""
@@ -73,7 +74,14 @@ class DelayPredictor:
 
     def moment_estimate(self, previous: Vec2, state_prev: State, state: State,
                         tau_applied: Vec2, h: float) -> Vec2:
-        """The unmodelled moment (pitch, yaw), N m, updated by the interval [t - h, t]."""
+        """The unmodelled moment (pitch, yaw), N m, updated by the interval [t - h, t].
+
+        An interval longer than the plant's integration budget (``MAX_INTERNAL_STEPS`` sub-steps:
+        2000 s by default, a gap in the master's time, not a sample) leaves the estimate as it is:
+        integrating it would stall the step, and its innovation says nothing about a moment.
+        """
+        if h > self.longest_interval:
+            return previous
         model = self._step(state_prev, h, tau_applied, (0.0, previous[0], previous[1]))
         a = h / (self.filter_time + h)
         return (previous[0] + a * self.nominal.Jy * (state[5] - model[5]) / h,

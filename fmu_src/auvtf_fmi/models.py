@@ -26,9 +26,6 @@ from auvtf.signals import Signal, parameter_fields
 from .base import FmuBase, Input, Output, Parameter, Var, fmt_value, state_mismatch
 from .inputs import ROTATION_EXACT, ROTATION_REPAIRABLE, rotation_input
 
-#: Most RK4 sub-steps the plant takes in one doStep: bounds h by MAX_INTERNAL_STEPS * max_internal_step.
-MAX_INTERNAL_STEPS = 100_000
-
 #: Initial-state parameters of the plant (the state itself is never an Euler angle).
 PLANT_INITIAL = (
     Parameter("phi0", "rad", "initial roll (Z-Y-X Euler angle; only used to set the start attitude)", 0.0),
@@ -83,7 +80,7 @@ class PlantFmu(FmuBase):
                                           roll_mode=params.roll_mode)
         self.model = plant_model.Remus100Attitude(params, state)
         # At most MAX_INTERNAL_STEPS RK4 sub-steps per doStep: a huge h is refused, not a hang.
-        self._h_max = min(self.MAX_STEP_SIZE, MAX_INTERNAL_STEPS * params.max_internal_step)
+        self._h_max = min(self.MAX_STEP_SIZE, plant_model.MAX_INTERNAL_STEPS * params.max_internal_step)
         self.set_outputs(list(self.model.output_values()))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
@@ -135,7 +132,7 @@ class ControllerFmu(FmuBase):
         if predictor is not None:
             # The predictor integrates the nominal plant over the interval past and the
             # delay_steps intervals ahead: the plant's bound on RK4 sub-steps per doStep, shared.
-            self._h_max = min(self.MAX_STEP_SIZE, MAX_INTERNAL_STEPS * predictor.nominal.max_internal_step
+            self._h_max = min(self.MAX_STEP_SIZE, plant_model.MAX_INTERNAL_STEPS * predictor.nominal.max_internal_step
                               / (predictor.delay_steps + 1))
         self.set_outputs(list(self.model.output_values()))
 
