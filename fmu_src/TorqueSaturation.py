@@ -12,7 +12,7 @@ Semantics of ``doStep(t, h)`` (outputs change only in doStep, no direct feedthro
 In a Jacobi (parallel) master such as libcosim's fixed-step algorithm, a plant wired to ``tau_*``
 applies over [t, t + h] what this FMU output after its step at t - h, which is exactly what
 ``tau_*_applied`` holds after the step at t; read by the controller at t + h, that is the torque
-actually applied during the previous interval (fmi-contract.md). So the Jacobi wiring is plant <-
+actually applied during the previous interval (docs/interface.md, "Step semantics"). So the Jacobi wiring is plant <-
 ``tau_*``, controller ``tau_*_applied`` <- ``tau_*_applied``. (Under a Gauss-Seidel master that
 steps controller, saturation, plant in this order, wire the controller to ``tau_*`` instead.)
 

@@ -1,7 +1,7 @@
 """In-process closed-loop simulation of the plant and a controller (no FMI).
 
 This is the reference the FMU co-simulation must reproduce: it performs the same master
-algorithm as the runner (fmi-contract.md, "The runner"), calling the same core code the FMUs
+algorithm as the runner (docs/interface.md, "The runner's algorithm"), calling the same core code the FMUs
 wrap, and records the same columns under the same names (``plant.*``, ``controller.*``,
 ``runner.*``).
 

@@ -1,4 +1,4 @@
-"""The paper's two comparison controllers, RECONSTRUCTED (model-and-control.md section 6).
+"""The paper's two comparison controllers, RECONSTRUCTED (docs/controller.md, "The comparison controllers").
 
 The sources of the paper's Comparison 1 (ref. [21]) and Comparison 2 (ref. [23]) are not
 retrievable; these are reconstructions in their style on the same transverse-function
@@ -61,7 +61,7 @@ def _b_e_transpose_v(jac: Mat3, v: Vec3) -> Vec2:
 
 @dataclass(frozen=True)
 class Comparison1Params(SharedControllerParams):
-    """Gains of Comparison 1: model-and-control.md section 6, retuned by the same gain study as
+    """Gains of Comparison 1: docs/controller.md, "Comparison 1", retuned by the same gain study as
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
 
 
@@ -113,7 +113,7 @@ class QuatTransverseController(SampledAttitudeController):
 
 @dataclass(frozen=True)
 class Comparison2Params(SharedControllerParams):
-    """Gains of Comparison 2: model-and-control.md section 6, retuned by the same gain study as
+    """Gains of Comparison 2: docs/controller.md, "Comparison 2", retuned by the same gain study as
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
 
 

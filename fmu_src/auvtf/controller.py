@@ -1,11 +1,11 @@
 """The sampled-data structure shared by the three attitude controllers.
 
-Step semantics (fmi-contract.md): ``step(t, ...)`` receives the samples at t, first advances the
+Step semantics (docs/interface.md, "Step semantics"): ``step(t, ...)`` receives the samples at t, first advances the
 controller's internal states over the previous interval [t_prev, t] (only now are the torques
 actually applied during that interval known), then computes the command to hold over the next
 interval.
 
-Integration across a sample (a documented choice, see model-and-control.md section 4):
+Integration across a sample (a documented choice, see docs/controller.md, "Across a sample"):
 
 - alpha, the transverse virtual state, is integrated with ``substeps`` forward-Euler steps over
   the previous interval, the measured attitude held at its sample (zero-order hold). The first

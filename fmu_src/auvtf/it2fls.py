@@ -1,4 +1,4 @@
-"""Interval type-2 fuzzy logic system (paper Lemma 1, Sec. 4.1; model-and-control.md section 5).
+"""Interval type-2 fuzzy logic system (paper Lemma 1, Sec. 4.1; docs/controller.md, "IT2-FLS").
 
 N rules; rule i uses membership function i of every input. Each membership function is a
 Gaussian of uncertain width: upper ``exp(-((x - c)/s)^2)``, lower the same with width

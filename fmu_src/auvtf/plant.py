@@ -1,4 +1,4 @@
-"""REMUS100 attitude plant of the paper (model-and-control.md section 2, "paper" model).
+"""REMUS100 attitude plant of the paper (docs/model.md, "The plant").
 
 State: attitude as a unit quaternion (the double cover of SO(3): no Euler angles, theta = 90 deg
 is an ordinary point), body rates omega = (p, q, r) and NED position. Surge speed is held at u0;

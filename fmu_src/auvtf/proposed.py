@@ -1,5 +1,5 @@
 """The paper's controller: transverse-function kinematics, IT2-FLS, small-gain robust term and
-saturation auxiliary system (paper Sec. 3, Theorems 1-3; model-and-control.md sections 3 and 5).
+saturation auxiliary system (paper Sec. 3, Theorems 1-3; docs/controller.md, "Dynamic loop (inner)").
 
 Dynamic loop on the actuated rates, ``J0 omega_dot = tau + d`` with J0 = diag(J0_y, J0_z):
 

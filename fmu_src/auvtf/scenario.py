@@ -93,7 +93,7 @@ class Scenario:
 
 
 def paper_scenario(number: int) -> Scenario:
-    """The paper's Sec. 4 scenarios (with the schedule erratum of model-and-control.md)."""
+    """The paper's Sec. 4 scenarios (with the schedule erratum of docs/model.md, "Errata of the scenarios")."""
     if number == 1:
         return Scenario("scenario1", 800.0, (SetpointSegment(800.0, math.radians(90.0), 0.0),),
                         description="hold a vertical dive: theta_d = 90 deg, psi_d = 0, 800 s")

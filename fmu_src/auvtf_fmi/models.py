@@ -118,7 +118,7 @@ def controller_variables(spec: ControllerSpec) -> Tuple[Var, ...]:
 
 class ControllerFmu(FmuBase):
     """A controller of the registry: doStep(t, h) reads the samples at t, advances its states
-    over the previous interval, and outputs the command for [t, t + h] (fmi-contract.md)."""
+    over the previous interval, and outputs the command for [t, t + h] (docs/interface.md, "Step semantics")."""
 
     SPEC: ClassVar[ControllerSpec]
 
