@@ -1,7 +1,7 @@
 """The fmpy co-simulation master: plant FMU + controller FMU, Gauss-Seidel or Jacobi.
 
 It performs exactly the algorithm of the in-process reference ``auvtf.closed_loop.simulate``
-(fmi-contract.md, "The runner") on the FMUs ``<fmu_dir>/AuvPlant.fmu`` (instance ``plant``) and
+(docs/interface.md, "The runner's algorithm") on the FMUs ``<fmu_dir>/AuvPlant.fmu`` (instance ``plant``) and
 ``<fmu_dir>/<ControllerSpec.fmu_name>.fmu`` (instance ``controller``). Per communication
 point k (Gauss-Seidel: t = ``Scenario.time(k)`` = k h, every step of length h):
 

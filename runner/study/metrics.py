@@ -1,7 +1,7 @@
 """Performance metrics of a closed-loop run, computed from its result columns (paper Sec. 4.2).
 
 Every function takes the columns of one result (``time``, ``plant.*``, ``controller.*``,
-``runner.*`` as in fmi-contract.md, a mapping of name -> array) and is pure. ``load_columns``
+``runner.*`` as in docs/interface.md, "CSV", a mapping of name -> array) and is pure. ``load_columns``
 accepts the same mapping or the path of a result CSV.
 
 Time grid and quadrature. Row k holds the samples at t_k (t_0 = 0, last row t_n = stop_time);
