@@ -1,6 +1,6 @@
 """Shared helpers of the gain studies: one closed-loop run -> metrics, the constraints, a pool.
 
-Metrics of a run (model-and-control.md section 7) come from the PLANT's state, not from the
+Metrics of a run (docs/model.md, "The metrics") come from the PLANT's state, not from the
 controller's ``err_*`` outputs (with the delay predictor on, those describe the predicted state):
 ``e = angle(R_d^T R)``, R from the ``plant.R11..R33`` columns and R_d = Rz(psi_d) Ry(theta_d) from
 ``runner.theta_d`` / ``runner.psi_d`` (``auvtf.so3.desired_attitude``, vectorized). Rectangle rule

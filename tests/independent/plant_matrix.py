@@ -7,7 +7,7 @@ with M = diag(Jx, Jy, Jz) (added mass included), the rigid-body and the added-ma
 coupling matrices of the pitch and yaw rows, the damping matrix D(omega) (quadratic and linear
 in the rates), the restoring moment g(R) = -zgW (e3 x R^T e3) and the 4x4 quaternion rate matrix
 Omega(omega). With roll locked, p = 0 and the roll row is dropped (the roll torque moves
-nothing). The coefficients are the specification's numbers (model-and-control.md section 2):
+nothing). The coefficients are the documented numbers (docs/model.md, "Coefficients"):
 
     roll:  M_x = tau_x - 0.13 p|p| + M_g,x
     pitch: M_y = tau_y + 3.3 p r - 188 q|q| - 2 u0 q + 4.86 r p + M_g,y
