@@ -8,26 +8,28 @@ import pytest
 from auvtf import so3
 from auvtf.comparison import (Comparison1Params, Comparison2Params, ObserverAuxController,
                               QuatTransverseController)
-from auvtf.plant import PlantParams, hydro_moments
-from auvtf.transverse import quaternion_signal
+from independent import controllers as ref
 
 
 def test_comparison1_first_command_is_the_documented_law():
+    """The first command against the independent reference (tests/independent/controllers.py):
+    u = E^-1 (-K1 v_R - mu), tau = -n + J0 d/dt(omega_c) - K2 e_w - B_E^T v_R (d/dt(omega_c) = 0
+    at the first sample), eps = -abs(eps) for the climb (eq. 19)."""
     prm = Comparison1Params(rate_command_limit=0.0)         # the law without the rate limit
     c = QuatTransverseController(prm)
     r = so3.from_euler_zyx(0.0, 0.3, -0.2)
     omega = (0.0, 0.05, -0.02)
     tau = c.step(0.0, r, omega, math.pi / 2, 0.0, (0.0, 0.0))
-    v = np.array(quaternion_signal(c.rho))
-    e = np.array(c.jac)
-    n = hydro_moments(PlantParams(), omega, r[2])
-    cross = e[:, :2].T @ v
-    expected = (-n[1] - prm.K2_y * c.e_w[0] - cross[0], -n[2] - prm.K2_z * c.e_w[1] - cross[1])
-    assert tau == pytest.approx(expected, abs=1e-12)
-    # The kinematic law: E u = -K1 v_R - mu, and mu = 0 with roll rate p = 0.
-    u = np.array([c.omega_c[0], c.omega_c[1], c.alpha_dot])
-    k1 = np.diag([prm.K1_rates, prm.K1_rates, prm.K1_alpha])
-    assert np.allclose(e @ u, -k1 @ v, atol=1e-12)
+    gain = (prm.K1_rates, prm.K1_rates, prm.K1_alpha)
+    kin = ref.kinematic_law(np.array(r), 0.0, ref.desired(math.pi / 2, 0.0), prm.alpha0, -prm.eps, prm.alpha_d,
+                            gain, "quaternion", 0.0)
+    spec_plant = dict(u0=1.5, zgW=3.0, pitch_quadratic=188.0, yaw_quadratic=94.0, pitch_linear=2.0,
+                      yaw_linear=2.0, rigid_body=3.3, added_mass=4.86)
+    n = ref.nominal_moment(spec_plant, np.array(r), np.array(omega))
+    e_w = np.array(omega[1:]) - kin.u[:2]
+    expected = ref.comparison1_torque(ref.spec_values(prm), n, e_w, np.zeros(2), kin.jac, kin.v_r)
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose([c.omega_c[0], c.omega_c[1], c.alpha_dot], kin.u, rtol=1e-12, atol=1e-14)
 
 
 def test_rate_command_limit_scales_the_whole_kinematic_command():

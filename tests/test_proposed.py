@@ -9,7 +9,8 @@ import pytest
 from auvtf import so3
 from scipy.integrate import solve_ivp
 
-from auvtf.proposed import ProposedParams, TransverseFuzzyController, initial_fls_weights, saturated_lambda_step
+from auvtf.proposed import ProposedParams, TransverseFuzzyController, saturated_lambda_step
+from independent import controllers as ref
 
 R0 = so3.IDENTITY
 W0 = (0.0, 0.02, -0.01)
@@ -123,15 +124,24 @@ def test_controller_uses_the_saturated_lambda_step_with_the_applied_torque():
 
 
 def test_first_command_is_the_documented_law():
-    """At t = 0: tau = -k3 e_w - Theta^T xi - lambda(0) (omega_c_dot = 0, x = 0)."""
+    """At t = 0 from the initial state (alpha(0), lambda(0), x = 0, d/dt(omega_c) = 0, Theta(0)
+    uniform in (0, 1)): the law of the independent reference (tests/independent/controllers.py),
+    with eps = -abs(eps) for the climb (eq. 19)."""
     prm = ProposedParams()
     c = TransverseFuzzyController(prm)
-    tau = c.step(0.0, R0, W0, math.pi / 2, 0.0, (0.0, 0.0))
-    th_y, th_z = initial_fls_weights(prm.fls_seed)
-    xi = c.xi
-    assert tau[0] == pytest.approx(-prm.k3 * c.e_w[0] - np.dot(th_y, xi) - prm.lambda0_y, abs=1e-12)
-    assert tau[1] == pytest.approx(-prm.k3 * c.e_w[1] - np.dot(th_z, xi) - prm.lambda0_z, abs=1e-12)
-    assert all(0.0 < w < 1.0 for w in th_y + th_z)
+    snap = c.snapshot()
+    theta0 = np.column_stack([snap["theta_y"], snap["theta_z"]])
+    assert np.all((0.0 < theta0) & (theta0 < 1.0))
+    rot, omega = so3.from_euler_zyx(0.0, 0.3, -0.2), np.array([0.0, 0.05, -0.02])
+    tau = c.step(0.0, rot, tuple(omega), math.pi / 2, 0.0, (0.0, 0.0))
+    values = ref.spec_values(prm)
+    kin = ref.kinematic_law(np.array(rot), 0.0, ref.desired(math.pi / 2, 0.0), prm.alpha0, -prm.eps, prm.alpha_d,
+                            (prm.k1,) * 3, "rho", prm.rate_command_limit)
+    e_w = omega[1:] - kin.u[:2]
+    xi = ref.fls_basis(ref.fls_input(np.array(rot), omega, prm.fls_inputs), prm.fls_inputs, prm.width_ratio)
+    expected = ref.proposed_torque(values, e_w, np.zeros(2), theta0, xi, np.array([prm.lambda0_y, prm.lambda0_z]),
+                                   np.zeros(2))
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)
 
 
 def test_omega_c_dot_is_backward_difference():
