@@ -197,6 +197,23 @@ def test_every_cited_section_exists():
     assert not wrong, "cited sections that are not headings of the page:\n" + "\n".join(wrong)
 
 
+def test_doc_tables_have_as_many_cells_in_every_row_as_in_their_header():
+    """A ``|`` inside a cell (also inside backticks) must be escaped as ``\\|``, or the row splits."""
+    wrong = []
+    for path in sorted(DOCS.glob("*.md")):
+        cells = None
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+            if not line.startswith("|"):
+                cells = None
+                continue
+            count = len(re.findall(r"(?<!\\)\|", line))
+            if cells is None:
+                cells = count
+            elif count != cells:
+                wrong.append(f"{path.relative_to(ROOT)}:{n}: {count - 1} cells, the header has {cells - 1}")
+    assert not wrong, "malformed table rows:\n" + "\n".join(wrong)
+
+
 # --------------------------------------------------------------------------- tests: against the code
 
 def test_variable_tables_match_the_fmus():
