@@ -280,7 +280,18 @@ def test_compute_metrics_on_a_simulation(short_runs) -> None:
         m = M.compute_metrics(cols, sc.torque_limit)
         d = m.as_dict()
         assert all(math.isfinite(v) for k, v in d.items() if k != "settling_time")
-        assert d["ce"] == pytest.approx(M.left_riemann(cols["time"], M.applied_torque_sq(cols)))
+        # CE and ISE from the columns by the definitions (the torque held over [t_k, t_k+1), e from
+        # scipy's rotations), not by the module's helpers.
+        t = cols["time"]
+        ce = math.fsum((cols["runner.tau_y_applied"][k] ** 2 + cols["runner.tau_z_applied"][k] ** 2)
+                       * (t[k + 1] - t[k]) for k in range(t.size - 1))
+        assert d["ce"] == pytest.approx(ce, rel=1e-12) and ce > 0.0
+        rot = Rotation.from_matrix(np.stack([[cols[f"plant.R{i}{j}"] for j in (1, 2, 3)] for i in (1, 2, 3)])
+                                   .transpose(2, 0, 1))
+        desired = Rotation.from_euler("ZY", np.stack([cols["runner.psi_d"], cols["runner.theta_d"]], axis=-1))
+        e = (desired.inv() * rot).magnitude()
+        ise = math.fsum(0.5 * (e[k] ** 2 + e[k + 1] ** 2) * (t[k + 1] - t[k]) for k in range(t.size - 1))
+        assert d["ise"] == pytest.approx(ise, rel=1e-10)
         assert d["time_in_saturation"] == pytest.approx(summary_saturation(cols, sc))
         assert d["max_tau_y"] <= sc.torque_limit and d["max_tau_z"] <= sc.torque_limit
         assert 0.0 <= d["ss_error_mean"] <= d["ss_error_max"]
