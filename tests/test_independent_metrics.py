@@ -2,7 +2,7 @@
 
 The synthetic result columns are built with scipy's ``Rotation`` (R = R_d exp(e), R_d =
 Rz(psi_d) Ry(theta_d)), so the metrics' own quaternion algebra is not used to make its inputs.
-The expected values are written from the definitions (model-and-control.md section 7 and the
+The expected values are written from the definitions (docs/model.md, "The metrics", and the
 module's documented quadrature), not from the module's helpers:
 
 - ISE = int e^2 dt and ITSE = int t e^2 dt by the composite trapezoid rule on the samples. For
