@@ -259,3 +259,162 @@ def test_format_normalized_table() -> None:
     assert lines[1].split() == ["controller", "ISE", "ITSE", "CE"]
     assert lines[3].split() == ["Proposed", "0.200", "0.250", "n/a"]
     assert lines[4].split() == ["Comparison", "1", "0.800", "0.750", "0.500"]
+
+
+# --------------------------------------------------------------------------- the plotted data
+
+@pytest.fixture
+def drawn(monkeypatch) -> Dict[str, object]:
+    """The Figure each plot function saves, by file name (the PNG is still written)."""
+    figures: Dict[str, object] = {}
+    original = P.save_png
+
+    def capture(fig, path):
+        figures[Path(path).name] = fig
+        return original(fig, path)
+    monkeypatch.setattr(P, "save_png", capture)
+    return figures
+
+
+def labelled(ax) -> Dict[str, object]:
+    """The axes' lines that carry a legend label, by label."""
+    return {ln.get_label(): ln for ln in ax.get_lines() if not ln.get_label().startswith("_")}
+
+
+def expected_errors(cols) -> np.ndarray:
+    """vee(log(R_d^T R)) from the plant's rotation matrix and the setpoint, by scipy."""
+    from scipy.spatial.transform import Rotation
+    r = np.stack([[np.asarray(cols[f"plant.R{i}{j}"]) for j in (1, 2, 3)] for i in (1, 2, 3)]).transpose(2, 0, 1)
+    desired = Rotation.from_euler("ZY", np.stack([cols["runner.psi_d"], cols["runner.theta_d"]], axis=-1))
+    return (desired.inv() * Rotation.from_matrix(r)).as_rotvec()
+
+
+def expected_desired_quaternion(cols) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+    q = Rotation.from_euler("ZY", np.stack([cols["runner.psi_d"], cols["runner.theta_d"]], axis=-1)).as_quat()
+    q = np.column_stack([q[:, 3], q[:, :3]])
+    return np.where(q[:, :1] < 0.0, -q, q)
+
+
+def same(line, x, y, atol: float = 0.0) -> None:
+    np.testing.assert_array_equal(line.get_xdata(), x)
+    np.testing.assert_allclose(line.get_ydata(), y, rtol=0.0, atol=atol)
+
+
+@pytest.mark.parametrize("number", [1, 2])
+def test_the_figures_draw_the_runs_columns(tmp_path: Path, runs, drawn, number: int) -> None:
+    """Read back every figure's lines and bars and compare them with the run's columns (the runs
+    are short, so nothing is decimated): which signal is drawn, against which time, per axis."""
+    sc = short_scenario(number)
+    r = runs[number]
+    labels = {c: P.style(c)[1] for c in r}
+    raw = {c: M.compute_metrics(cols, sc.torque_limit).as_dict() for c, cols in r.items()}
+    total = {m: sum(raw[c][m] for c in r) for m in M.PAPER_INDICATORS}
+    norm = {c: {m: raw[c][m] / total[m] for m in M.PAPER_INDICATORS} for c in r}
+    P.plot_scenario(r, tmp_path, sc.name, sc.torque_limit, normalized=norm)
+    fig = lambda stem: drawn[f"{sc.name}_{stem}.png"]                     # noqa: E731
+    changes = [float(t) for t in np.asarray(r["proposed"]["time"])[1:][np.diff(r["proposed"]["runner.theta_d"]) != 0]]
+    assert len(changes) == (1 if number == 2 else 0)
+
+    # Attitude error components: one panel per component, one line per controller.
+    axes = fig("attitude_error").axes
+    assert len(axes) == 3
+    for i, ax in enumerate(axes):
+        lines = labelled(ax)
+        assert set(lines) == set(labels.values())
+        for c, cols in r.items():
+            same(lines[labels[c]], cols["time"], expected_errors(cols)[:, i], atol=1e-12)
+        marks = [ln.get_xdata()[0] for ln in ax.get_lines() if ln.get_label().startswith("_")]
+        assert marks == pytest.approx(changes)
+    # Error norm (log scale, floored at 1e-6) and pointing error (degrees, floored at 1e-4).
+    ax = fig("error_norm").axes[0]
+    assert ax.get_yscale() == "log"
+    for c, cols in r.items():
+        e = np.linalg.norm(expected_errors(cols), axis=1)
+        same(labelled(ax)[labels[c]], cols["time"], np.maximum(e, 1e-6), atol=1e-12)
+    ax = fig("pointing_error").axes[0]
+    for c, cols in r.items():
+        body = np.stack([cols["plant.R11"], cols["plant.R21"], cols["plant.R31"]], axis=-1)
+        th, ps = np.asarray(cols["runner.theta_d"]), np.asarray(cols["runner.psi_d"])
+        want = np.stack([np.cos(th) * np.cos(ps), np.cos(th) * np.sin(ps), -np.sin(th)], axis=-1)
+        angle = np.degrees(np.arctan2(np.linalg.norm(np.cross(body, want), axis=1), np.sum(body * want, axis=1)))
+        same(labelled(ax)[labels[c]], cols["time"], np.maximum(angle, 1e-4), atol=1e-9)
+    # Torques: applied torques as steps ("steps-post"), whole run then zoom windows, +-limit lines.
+    f = fig("torques")
+    grid = np.array(f.axes).reshape(2, -1)
+    t = np.asarray(r["proposed"]["time"])
+    windows = [(t[0], t[-1]), (t[0], min(t[0] + P.ZOOM_SECONDS, t[-1]))] + \
+        [(max(tc - 0.1 * P.ZOOM_SECONDS, t[0]), min(tc + P.ZOOM_SECONDS, t[-1])) for tc in changes]
+    assert grid.shape[1] == len(windows)
+    for row, axis in enumerate("yz"):
+        for col, (a, b) in enumerate(windows):
+            ax = grid[row, col]
+            lines = labelled(ax)
+            for c, cols in r.items():
+                sel = (t >= a) & (t <= b)
+                assert lines[labels[c]].get_drawstyle() == "steps-post"
+                same(lines[labels[c]], t[sel], np.asarray(cols[f"runner.tau_{axis}_applied"])[sel])
+            levels = sorted(ln.get_ydata()[0] for ln in ax.get_lines()
+                            if ln.get_label().startswith("_") and np.ptp(ln.get_ydata()) == 0.0)
+            assert levels == [-sc.torque_limit, sc.torque_limit]
+            assert ax.get_xlim() == pytest.approx((a, b))
+    # Normalized indicators: one group of bars per indicator, bar heights = J_i / sum_j J_j.
+    ax = fig("indicators").axes[0]
+    containers = {cont.get_label(): cont for cont in ax.containers}
+    assert set(containers) == set(labels.values())
+    for c in r:
+        heights = [bar.get_height() for bar in containers[labels[c]]]
+        assert heights == pytest.approx([norm[c][m] for m in M.PAPER_INDICATORS], rel=1e-15)
+    for i, m in enumerate(M.PAPER_INDICATORS):
+        assert sum(containers[labels[c]][i].get_height() for c in r) == pytest.approx(1.0, abs=1e-12)
+    assert [tick.get_text() for tick in ax.get_xticklabels()] == [m.upper() for m in M.PAPER_INDICATORS]
+    # FLS weights (pitch and yaw panels, five weights each) and lambda of the proposed controller.
+    cols = r["proposed"]
+    for ax, axis in zip(fig("fls_weights").axes, "yz"):
+        lines = [ln for ln in ax.get_lines() if not ln.get_label().startswith("_")]
+        assert len(lines) == 5
+        for i, ln in enumerate(lines):
+            same(ln, cols["time"], cols[f"controller.fls_weight_{axis}_{i + 1}"])
+    lines = [ln for ln in fig("lambda").axes[0].get_lines() if not ln.get_label().startswith("_")]
+    assert len(lines) == 2
+    same(lines[0], cols["time"], cols["controller.lambda_y"])
+    same(lines[1], cols["time"], cols["controller.lambda_z"])
+    # Quaternion: q0..q3 per panel, every controller, and the desired quaternion dashed.
+    for i, ax in enumerate(fig("quaternion").axes):
+        lines = labelled(ax)
+        for c, cols in r.items():
+            same(lines[labels[c]], cols["time"], cols[f"plant.q{i}"])
+        first = next(iter(r.values()))
+        assert lines["desired"].get_linestyle() == "--"
+        same(lines["desired"], first["time"], expected_desired_quaternion(first)[:, i], atol=1e-15)
+    # Trajectory: the 3-D path (x, y, z) and its x-z view, the start point at the origin.
+    ax3, ax2 = fig("trajectory").axes
+    lines3, lines2 = labelled(ax3), labelled(ax2)
+    for c, cols in r.items():
+        x3, y3, z3 = lines3[labels[c]].get_data_3d()
+        np.testing.assert_array_equal(x3, cols["plant.x"])
+        np.testing.assert_array_equal(y3, cols["plant.y"])
+        np.testing.assert_array_equal(z3, cols["plant.z"])
+        same(lines2[labels[c]], cols["plant.x"], cols["plant.z"])
+    assert list(lines2["start"].get_xdata()) == [0.0] and list(lines2["start"].get_ydata()) == [0.0]
+    assert ax3.zaxis_inverted() and ax2.yaxis_inverted()            # NED: depth drawn downward
+
+
+def test_a_decimated_line_draws_samples_of_the_run_and_keeps_its_extremes(tmp_path: Path, drawn) -> None:
+    """A run longer than MAX_POINTS is drawn through a subset of its own samples (no new
+    points), with its first and last sample and its extremes."""
+    t = np.arange(20001) * 0.05
+    cols = {"time": t, "controller.lambda_y": np.sin(0.37 * t) * np.exp(-t / 500.0) + 0.001 * t,
+            "controller.lambda_z": np.cos(1.3 * t) ** 3, "runner.theta_d": np.zeros_like(t),
+            "runner.psi_d": np.zeros_like(t)}
+    cols["controller.lambda_z"][7777] = 5.0
+    P.plot_lambda(cols, tmp_path / "l.png")
+    lines = [ln for ln in drawn["l.png"].axes[0].get_lines() if not ln.get_label().startswith("_")]
+    for ln, name in zip(lines, ("controller.lambda_y", "controller.lambda_z")):
+        x, y = np.asarray(ln.get_xdata()), np.asarray(ln.get_ydata())
+        assert 2 <= x.size <= P.MAX_POINTS + 2 and np.all(np.diff(x) > 0)
+        idx = np.searchsorted(t, x)
+        np.testing.assert_array_equal(t[idx], x)
+        np.testing.assert_array_equal(cols[name][idx], y)
+        assert x[0] == t[0] and x[-1] == t[-1]
+        assert y.max() == cols[name].max() and y.min() == cols[name].min()
