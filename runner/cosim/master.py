@@ -605,62 +605,115 @@ def _simulate(scenario: Scenario, controller: str, controller_params: Optional[M
                      _time.perf_counter() - wall_start, loop_time, sink.records(), faults)
 
 
+@dataclass
+class _LoopPlan:
+    """The stepping loop's prepared state: the FMI functions and the addresses they read and
+    write (value-reference arrays, the controller's input buffer, byte offsets into the result
+    rows), the scenario's signals, the fault injector. Built once by ``_plan_loop``; the loops
+    copy what they use into locals."""
+
+    plant: _Instance
+    ctrl: _Instance
+    inj: Optional[FaultInjector]
+    n: int                                   # steps (rows - 1)
+    ncols: int
+    h: float
+    jacobi: bool
+    direct: bool                             # jacobi-direct: the command reaches the plant one step late
+    time_of: Callable[[int], float]          # t_k of the algorithm's grid
+    setpoint: Callable[[float], Tuple[float, float]]
+    saturate: Callable[[Tuple[float, float]], Tuple[float, float]]
+    disturbance: Callable[[float], Tuple[float, float, float]]
+    flat: Any                                # the result array as one ctypes double array
+    base: int                                # its address; row k starts at base + k * rowbytes
+    rowbytes: int
+    p_out_a: int                             # addresses and lengths of the value-reference arrays
+    n_pout: int
+    c_out_a: int
+    n_cout: int
+    p_in_a: int
+    n_pin: int
+    c_in_a: int
+    n_cin: int
+    ci: Any                                  # the controller's input buffer (ctypes doubles) ...
+    ci_a: int                                # ... and its address
+    runs: Tuple[Tuple[int, int, int], ...]   # memmoves into ci: (address, byte offset in the row, bytes)
+    c_runner: Tuple[int, int, int, int]      # ci indices of theta_d, psi_d, tau_y_applied, tau_z_applied
+    cy: int                                  # columns of tau_y_cmd, tau_z_cmd
+    cz: int
+    p_off: int                               # byte offsets in a row: plant outputs, controller
+    c_off: int                               # outputs, plant input sources
+    pin_off: int
+    r0: int                                  # first runner-signal column (RUNNER_SIGNALS order)
+    fault_col: int                           # runner.fault_active, -1 without faults
+    cmd_vrs: Tuple[int, int]                 # value references of tau_y_cmd, tau_z_cmd
+    keep: List[Any]                          # the ctypes arrays addressed above
+
+
+def _plan_loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str, data: np.ndarray,
+               p_out: List[int], c_out: List[int], p_in: List[int], c_in: List[int],
+               p0: int, c0: int, r0: int, p_in0: int, c_from_plant: Sequence[Tuple[int, int]],
+               c_runner: Tuple[int, int, int, int], cmd_cols: Tuple[int, int],
+               inj: Optional[FaultInjector], fault_col: int) -> _LoopPlan:
+    """Preallocate everything the loop touches (nothing is allocated per step but Python floats)."""
+    jacobi = algorithm != "gauss-seidel"
+    time_of = scenario.time
+    if jacobi:
+        step_ns = step_nanoseconds(scenario.step)
+        time_of = lambda k: jacobi_time(k, step_ns)  # noqa: E731
+    keep: List[Any] = []
+
+    def array(ctype: Any, values: Sequence[Any]) -> int:
+        arr = (ctype * len(values))(*values)
+        keep.append(arr)
+        return ctypes.addressof(arr)
+
+    ci = (c_double * len(c_in))()
+    keep.append(ci)
+    ci_a = ctypes.addressof(ci)
+    base = data.ctypes.data
+    cy, cz = cmd_cols
+    return _LoopPlan(
+        plant, ctrl, inj, data.shape[0] - 1, data.shape[1], scenario.step, jacobi,
+        algorithm == "jacobi-direct", time_of, scenario.setpoint, scenario.saturate, scenario.disturbance,
+        (c_double * data.size).from_address(base), base, 8 * data.shape[1],
+        array(c_uint, p_out), len(p_out), array(c_uint, c_out), len(c_out),
+        array(c_uint, p_in), len(p_in), array(c_uint, c_in), len(c_in), ci, ci_a,
+        tuple((ci_a + 8 * d, 8 * s, 8 * m) for d, s, m in _runs(c_from_plant)), c_runner, cy, cz,
+        8 * p0, 8 * c0, 8 * p_in0, r0, fault_col, (c_out[cy - c0], c_out[cz - c0]), keep)
+
+
 def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str, data: np.ndarray,
           p_out: List[int], c_out: List[int], p_in: List[int], c_in: List[int],
           p0: int, c0: int, r0: int, p_in0: int, c_from_plant: Sequence[Tuple[int, int]],
           c_runner: Tuple[int, int, int, int], cmd_cols: Tuple[int, int],
           progress: Optional[ProgressCallback], inj: Optional[FaultInjector], fault_col: int,
           stop: List[bool], rows_done: List[int]) -> None:
-    """The stepping loop (hot path: locals only, no allocation beyond Python floats).
+    """Step the run into ``data`` (``_plan_loop``, then the algorithm's loop).
 
     ``rows_done[0]`` is the number of completed rows when it returns or raises.
     """
-    n = data.shape[0] - 1
-    ncols = data.shape[1]
-    h = scenario.step
-    time_of, setpoint, saturate, disturbance = (scenario.time, scenario.setpoint, scenario.saturate,
-                                                scenario.disturbance)
-    jacobi = algorithm != "gauss-seidel"
-    direct = algorithm == "jacobi-direct"    # saturation on the connection: one step of delay
-    if jacobi:
-        step_ns = step_nanoseconds(h)
-        time_of = lambda k: jacobi_time(k, step_ns)  # noqa: E731
-    memmove = ctypes.memmove
+    lp = _plan_loop(scenario, plant, ctrl, algorithm, data, p_out, c_out, p_in, c_in, p0, c0, r0, p_in0,
+                    c_from_plant, c_runner, cmd_cols, inj, fault_col)
+    (_loop_jacobi if lp.jacobi else _loop_gauss_seidel)(lp, progress, stop, rows_done)
 
-    keep = []  # ctypes arrays referenced by address below
-    def array(ctype: Any, values: Sequence[Any]) -> int:
-        arr = (ctype * len(values))(*values)
-        keep.append(arr)
-        return ctypes.addressof(arr)
 
-    pc, cc = plant.component, ctrl.component
-    p_get, p_set, p_step = plant.get_real, plant.set_real, plant.do_step
-    c_get, c_set, c_step = ctrl.get_real, ctrl.set_real, ctrl.do_step
-    p_out_a, n_pout = array(c_uint, p_out), len(p_out)
-    c_out_a, n_cout = array(c_uint, c_out), len(c_out)
-    p_in_a, n_pin = array(c_uint, p_in), len(p_in)
-    c_in_a, n_cin = array(c_uint, c_in), len(c_in)
-    ci = (c_double * n_cin)()
-    keep.append(ci)
-    ci_a = ctypes.addressof(ci)
-    i_th, i_ps, i_ay, i_az = c_runner
-    base = data.ctypes.data
-    rowbytes = 8 * ncols
-    flat = (c_double * data.size).from_address(base)
-    runs = tuple((ci_a + 8 * d, 8 * s, 8 * m) for d, s, m in _runs(c_from_plant))
-    cy, cz = cmd_cols
-    p_off, c_off, pin_off = 8 * p0, 8 * c0, 8 * p_in0
-    r_th, r_ps, r_ay, r_az, r_dx, r_dy, r_dz = (r0 + j for j in range(7))
+def _loop_gauss_seidel(lp: _LoopPlan, progress: Optional[ProgressCallback], stop: List[bool],
+                       rows_done: List[int]) -> None:
+    """Gauss-Seidel stepping (hot path: locals only, no allocation beyond Python floats).
 
-    if jacobi:
-        # The controller's outputs before its first step drive the plant over [0, h] and [h, 2h].
-        init = (c_double * 2)()
-        st = c_get(cc, array(c_uint, [c_out[cy - c0], c_out[cz - c0]]), 2, ctypes.addressof(init))
-        if st:
-            raise ctrl.fail("fmi2GetReal", time_of(0), st)
-        cmd_y, cmd_z = init[0], init[1]
-        old_y, old_z = cmd_y, cmd_z  # the command that reaches the plant (two or one steps back)
-
+    Per point: plant outputs -> controller inputs -> controller step -> saturation -> plant step.
+    """
+    n, ncols, h, base, rowbytes, flat = lp.n, lp.ncols, lp.h, lp.base, lp.rowbytes, lp.flat
+    time_of, setpoint, saturate, disturbance = lp.time_of, lp.setpoint, lp.saturate, lp.disturbance
+    plant, ctrl, inj, memmove = lp.plant, lp.ctrl, lp.inj, ctypes.memmove
+    pc, p_get, p_set, p_step = plant.component, plant.get_real, plant.set_real, plant.do_step
+    cc, c_get, c_set, c_step = ctrl.component, ctrl.get_real, ctrl.set_real, ctrl.do_step
+    p_out_a, n_pout, c_out_a, n_cout = lp.p_out_a, lp.n_pout, lp.c_out_a, lp.n_cout
+    p_in_a, n_pin, c_in_a, n_cin = lp.p_in_a, lp.n_pin, lp.c_in_a, lp.n_cin
+    ci, ci_a, runs, r0, fault_col = lp.ci, lp.ci_a, lp.runs, lp.r0, lp.fault_col
+    i_th, i_ps, i_ay, i_az = lp.c_runner
+    cy, cz, p_off, c_off, pin_off = lp.cy, lp.cz, lp.p_off, lp.c_off, lp.pin_off
     stride = max(1, (n + 1) // 100)
     next_report = stride - 1
     ay_prev = az_prev = 0.0
@@ -670,7 +723,6 @@ def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str,
             if stop[0]:
                 raise Interrupted("interrupted")
             t = time_of(k)
-            hk = time_of(k + 1) - t if jacobi else h
             row = base + k * rowbytes
             i = k * ncols
             flat[i] = t
@@ -689,37 +741,105 @@ def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str,
             st = c_set(cc, c_in_a, n_cin, ci_a)
             if st:
                 raise ctrl.fail("fmi2SetReal", t, st)
-            if jacobi:
-                if inj is None:
-                    ay, az = saturate((old_y, old_z))
-                else:
-                    ay, az = inj.actuate(k, old_y, old_z, ay_prev, az_prev)
+            st = c_step(cc, t, h, 1)
+            if st:
+                raise ctrl.fail("fmi2DoStep", t, st)
+            st = c_get(cc, c_out_a, n_cout, row + c_off)
+            if st:
+                raise ctrl.fail("fmi2GetReal", t, st)
+            if inj is None:
+                ay, az = saturate((flat[i + cy], flat[i + cz]))
             else:
-                st = c_step(cc, t, h, 1)
-                if st:
-                    raise ctrl.fail("fmi2DoStep", t, st)
-                st = c_get(cc, c_out_a, n_cout, row + c_off)
-                if st:
-                    raise ctrl.fail("fmi2GetReal", t, st)
-                if inj is None:
-                    ay, az = saturate((flat[i + cy], flat[i + cz]))
-                else:
-                    ay, az = inj.actuate(k, flat[i + cy], flat[i + cz], ay_prev, az_prev)
+                ay, az = inj.actuate(k, flat[i + cy], flat[i + cz], ay_prev, az_prev)
             dx, dy, dz = disturbance(t)
             if inj is not None:
                 dx, dy, dz = inj.disturb(k, dx, dy, dz)
                 flat[i + fault_col] = inj.mask(k)
-            flat[i + r_th] = theta_d
-            flat[i + r_ps] = psi_d
-            flat[i + r_ay] = ay
-            flat[i + r_az] = az
-            flat[i + r_dx] = dx
-            flat[i + r_dy] = dy
-            flat[i + r_dz] = dz
-            if jacobi:
-                st = c_step(cc, t, hk, 1)
+            flat[i + r0:i + r0 + 7] = (theta_d, psi_d, ay, az, dx, dy, dz)   # RUNNER_SIGNALS
+            if k < n:
+                st = p_set(pc, p_in_a, n_pin, row + pin_off)
                 if st:
-                    raise ctrl.fail("fmi2DoStep", t, st)
+                    raise plant.fail("fmi2SetReal", t, st)
+                st = p_step(pc, t, h, 1)
+                if st:
+                    raise plant.fail("fmi2DoStep", t, st)
+            ay_prev, az_prev = ay, az
+            if progress is not None and k >= next_report:
+                progress(k + 1, n + 1)
+                next_report = k + stride if k + stride < n else n
+    except BaseException:
+        rows_done[0] = k
+        raise
+    rows_done[0] = n + 1
+
+
+def _initial_command(lp: _LoopPlan) -> Tuple[float, float]:
+    """The controller's (tau_y_cmd, tau_z_cmd) before its first step: under Jacobi coupling they
+    drive the plant over [0, h] (and [h, 2h] with the saturation FMU)."""
+    init = (c_double * 2)()
+    vrs = (c_uint * 2)(*lp.cmd_vrs)
+    st = lp.ctrl.get_real(lp.ctrl.component, ctypes.addressof(vrs), 2, ctypes.addressof(init))
+    if st:
+        raise lp.ctrl.fail("fmi2GetReal", lp.time_of(0), st)
+    return init[0], init[1]
+
+
+def _loop_jacobi(lp: _LoopPlan, progress: Optional[ProgressCallback], stop: List[bool],
+                 rows_done: List[int]) -> None:
+    """Jacobi stepping (hot path as in ``_loop_gauss_seidel``): both FMUs step on the values of the
+    previous step; the plant applies the command of two steps back (one with ``lp.direct``)."""
+    n, ncols, base, rowbytes, flat, direct = lp.n, lp.ncols, lp.base, lp.rowbytes, lp.flat, lp.direct
+    time_of, setpoint, saturate, disturbance = lp.time_of, lp.setpoint, lp.saturate, lp.disturbance
+    plant, ctrl, inj, memmove = lp.plant, lp.ctrl, lp.inj, ctypes.memmove
+    pc, p_get, p_set, p_step = plant.component, plant.get_real, plant.set_real, plant.do_step
+    cc, c_get, c_set, c_step = ctrl.component, ctrl.get_real, ctrl.set_real, ctrl.do_step
+    p_out_a, n_pout, c_out_a, n_cout = lp.p_out_a, lp.n_pout, lp.c_out_a, lp.n_cout
+    p_in_a, n_pin, c_in_a, n_cin = lp.p_in_a, lp.n_pin, lp.c_in_a, lp.n_cin
+    ci, ci_a, runs, r0, fault_col = lp.ci, lp.ci_a, lp.runs, lp.r0, lp.fault_col
+    i_th, i_ps, i_ay, i_az = lp.c_runner
+    cy, cz, p_off, c_off, pin_off = lp.cy, lp.cz, lp.p_off, lp.c_off, lp.pin_off
+    cmd_y, cmd_z = _initial_command(lp)
+    old_y, old_z = cmd_y, cmd_z  # the command that reaches the plant (two or one steps back)
+    stride = max(1, (n + 1) // 100)
+    next_report = stride - 1
+    ay_prev = az_prev = 0.0
+    k = 0
+    try:
+        for k in range(n + 1):
+            if stop[0]:
+                raise Interrupted("interrupted")
+            t = time_of(k)
+            hk = time_of(k + 1) - t
+            row = base + k * rowbytes
+            i = k * ncols
+            flat[i] = t
+            st = p_get(pc, p_out_a, n_pout, row + p_off)
+            if st:
+                raise plant.fail("fmi2GetReal", t, st)
+            for dst, src, size in runs:
+                memmove(dst, row + src, size)
+            if inj is not None:
+                ci[0:12] = inj.sense(k, ci[0:12])
+            theta_d, psi_d = setpoint(t)
+            ci[i_th] = theta_d
+            ci[i_ps] = psi_d
+            ci[i_ay] = ay_prev
+            ci[i_az] = az_prev
+            st = c_set(cc, c_in_a, n_cin, ci_a)
+            if st:
+                raise ctrl.fail("fmi2SetReal", t, st)
+            if inj is None:
+                ay, az = saturate((old_y, old_z))
+            else:
+                ay, az = inj.actuate(k, old_y, old_z, ay_prev, az_prev)
+            dx, dy, dz = disturbance(t)
+            if inj is not None:
+                dx, dy, dz = inj.disturb(k, dx, dy, dz)
+                flat[i + fault_col] = inj.mask(k)
+            flat[i + r0:i + r0 + 7] = (theta_d, psi_d, ay, az, dx, dy, dz)   # RUNNER_SIGNALS
+            st = c_step(cc, t, hk, 1)
+            if st:
+                raise ctrl.fail("fmi2DoStep", t, st)
             if k < n:
                 st = p_set(pc, p_in_a, n_pin, row + pin_off)
                 if st:
@@ -727,15 +847,14 @@ def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str,
                 st = p_step(pc, t, hk, 1)
                 if st:
                     raise plant.fail("fmi2DoStep", t, st)
-            if jacobi:
-                st = c_get(cc, c_out_a, n_cout, row + c_off)
-                if st:
-                    raise ctrl.fail("fmi2GetReal", t, st)
-                if direct:
-                    old_y, old_z = flat[i + cy], flat[i + cz]
-                else:
-                    old_y, old_z = cmd_y, cmd_z
-                    cmd_y, cmd_z = flat[i + cy], flat[i + cz]
+            st = c_get(cc, c_out_a, n_cout, row + c_off)
+            if st:
+                raise ctrl.fail("fmi2GetReal", t, st)
+            if direct:
+                old_y, old_z = flat[i + cy], flat[i + cz]
+            else:
+                old_y, old_z = cmd_y, cmd_z
+                cmd_y, cmd_z = flat[i + cy], flat[i + cz]
             ay_prev, az_prev = ay, az
             if progress is not None and k >= next_report:
                 progress(k + 1, n + 1)
