@@ -2,12 +2,15 @@
 printed table, and a bad output directory."""
 from __future__ import annotations
 
+import csv
 import json
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from runner.cosim.results import read_csv
 
@@ -43,10 +46,27 @@ def test_writes_every_run_with_the_shortened_grid(study):
 def test_writes_metrics_figures_and_report(study):
     out, proc = study
     metrics = json.loads((out / "metrics.json").read_text())
-    text = (out / "metrics.csv").read_text()
+    rows = list(csv.DictReader((out / "metrics.csv").read_text().splitlines()))
+    # metrics.csv holds one row per (scenario, controller), with the values of metrics.json, and
+    # ISE and CE are what the run's own CSV gives by the definitions.
+    assert sorted((r["scenario"], r["controller"]) for r in rows) == \
+        sorted((s, c) for s in ("scenario1", "scenario2") for c in CONTROLLERS)
+    for row in rows:
+        doc = metrics["metrics"][row["scenario"]][row["controller"]]
+        for name in ("ise", "itse", "ce", "time_in_saturation", "ss_error_max"):
+            assert float(row[name]) == doc[name], (row["scenario"], row["controller"], name)
+        for name in ("ise", "itse", "ce"):
+            assert float(row[f"norm_{name}"]) == metrics["normalized"][row["scenario"]][row["controller"]][name]
+        cols = read_csv(out / row["scenario"] / f"{row['controller']}.csv")
+        t = cols["time"]
+        rot = Rotation.from_matrix(np.stack([[cols[f"plant.R{i}{j}"] for j in (1, 2, 3)] for i in (1, 2, 3)])
+                                   .transpose(2, 0, 1))
+        desired = Rotation.from_euler("ZY", np.stack([cols["runner.psi_d"], cols["runner.theta_d"]], axis=-1))
+        e2 = (desired.inv() * rot).magnitude() ** 2
+        assert doc["ise"] == pytest.approx(float(np.sum(0.5 * (e2[1:] + e2[:-1]) * np.diff(t))), rel=1e-10)
+        torque2 = cols["runner.tau_y_applied"] ** 2 + cols["runner.tau_z_applied"] ** 2
+        assert doc["ce"] == pytest.approx(float(np.sum(torque2[:-1] * np.diff(t))), rel=1e-12)
     for scenario in ("scenario1", "scenario2"):
-        for controller in CONTROLLERS:
-            assert controller in text
         for stem in FIGURES:
             png = out / "figures" / f"{scenario}_{stem}.png"
             assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
@@ -54,11 +74,16 @@ def test_writes_metrics_figures_and_report(study):
     assert "Paper claims" in report and "Shortened runs" in report
     for stem in FIGURES:
         assert f"figures/scenario1_{stem}.png" in report
-    # The normalized indicators sum to 1 over the controllers, per scenario and indicator.
+    # The normalized indicators sum to 1 over the controllers, per scenario and indicator, and
+    # each is its raw value over the sum.
     for scenario in ("scenario1", "scenario2"):
         for indicator in ("ise", "itse", "ce"):
             total = sum(metrics["normalized"][scenario][c][indicator] for c in CONTROLLERS)
             assert total == pytest.approx(1.0, rel=1e-12)
+            raw = sum(metrics["metrics"][scenario][c][indicator] for c in CONTROLLERS)
+            for c in CONTROLLERS:
+                assert metrics["normalized"][scenario][c][indicator] == pytest.approx(
+                    metrics["metrics"][scenario][c][indicator] / raw, rel=1e-12)
     assert "normalized indicators" in proc.stdout
     # The Jacobi-coupling runs are written beside the study, the floor and the coupling table reported.
     for label in ("jacobi", "jacobi-direct", "jacobi-uncompensated", "jacobi-direct-uncompensated"):
