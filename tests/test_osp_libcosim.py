@@ -366,6 +366,12 @@ def _attitude_angle(a, b):
 
 
 def test_measure_gauss_seidel_versus_jacobi_on_scenario1():
+    """Scenario 1 under Gauss-Seidel and under the two-step Jacobi scheme (what libcosim runs,
+    compensated by the delay predictor the topology turns on): the schemes are what they claim
+    (applied = sat(command) 0 resp. 2 rows late), and every controller meets the acceptance
+    bounds the gains were chosen under (README, "The missing Table 1"): steady-state max <= 0.05
+    rad under Gauss-Seidel; under Jacobi <= 0.06 rad, <= 10 s saturated and ISE <= 1.3 x the
+    Gauss-Seidel ISE. The table is printed for the record (pytest -s)."""
     sc = paper_scenario(1)
     lim = sc.torque_limit
     lines = ["", "Scenario 1, Gauss-Seidel (GS) vs Jacobi (J, = libcosim), e = |vee(log(R_d^T R))| (rad):",
@@ -387,6 +393,9 @@ def test_measure_gauss_seidel_versus_jacobi_on_scenario1():
         sat_gs = metrics.time_in_saturation(gs, lim, command_lag=0)
         sat_j = metrics.time_in_saturation(jac, lim, command_lag=2)
         assert np.all(np.isfinite(e_gs)) and np.all(np.isfinite(e_j))
+        assert ss_gs[1] <= 0.05, (controller, ss_gs)
+        assert ss_j[1] <= 0.06 and sat_j <= 10.0, (controller, ss_j, sat_j)
+        assert metrics.ise(jac) <= 1.3 * metrics.ise(gs), (controller, metrics.ise(jac), metrics.ise(gs))
         lines.append(f"{controller:12s} {np.max(np.abs(e_j - e_gs)):13.4g} {np.max(_attitude_angle(gs, jac)):10.4g} "
                      f"{ss_gs[0]:10.4g} {ss_j[0]:10.4g} {ss_gs[1]:10.4g} {ss_j[1]:10.4g} {sat_gs:8.1f} {sat_j:8.1f}")
     print("\n".join(lines))
