@@ -60,6 +60,7 @@ from auvtf import so3
 from auvtf.scenario import Scenario
 
 from ..common.errors import UsageError
+from ..common.times import format_time
 from .attitude import acceptance_bound, attitude_error
 
 KINDS = ("sensor_dropout", "sensor_noise", "sensor_bias", "sensor_nan", "actuator_stuck",
@@ -384,7 +385,7 @@ def summary_lines(result: Any) -> List[str]:
         end = "end" if f["duration"] is None else f"{f['start'] + f['duration']:g}"
         head = f"  fault {i} {f['kind']} [{f['start']:g}, {end}) s:"
         if r.get("recovered"):
-            lines.append(f"{head} recovered at t = {r['t_recovered']:.6g} s "
+            lines.append(f"{head} recovered at t = {format_time(r['t_recovered'], result.scenario.step)} s "
                          f"({r['recovery_time_s']:.4g} s after the {r['measured_from'].split(' (')[0]}), "
                          f"max error {r['max_error_rad']:.4g} rad")
         elif r.get("recovered") is False:

@@ -50,6 +50,7 @@ from auvtf.closed_loop import column_names, jacobi_time
 from auvtf.scenario import Scenario
 
 from ..common.errors import SimulationError, UsageError
+from ..common.times import format_time
 from . import params as P
 from .fmus import sha256_of
 from .master import FmuInfo, LogRecord, RunResult, check_module_cache
@@ -366,7 +367,8 @@ class _Execution:
                 ok = self.execution.step(count)
             if not ok:
                 t = self.execution.status().current_time / 1e9
-                raise SimulationError(f"libcosim: the step from t = {t!r} s failed: {_last_error()}"
+                at = format_time(t, self.export.step_ns / 1e9)
+                raise SimulationError(f"libcosim: the step from t = {at} s failed: {_last_error()}"
                                       f"{_last_problem(self.log.records())}")
             done += count
             if progress is not None:
@@ -449,14 +451,20 @@ def run_libcosim(scenario: Scenario, controller: str = "proposed",
     return result
 
 
-def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
-    """``runner.cosim.results.write_result`` plus an ``engine`` block (libcosim versions) in the JSON."""
+def write_result(result: RunResult, out_dir: Path | str,
+                 before_commit: Optional[Callable[[], None]] = None) -> Tuple[Path, Path]:
+    """``runner.cosim.results.write_result`` (``.partial`` names for a partial run, ``before_commit``
+    before the renames) plus an ``engine`` block (libcosim versions) in the JSON."""
     from . import results
-    csv_path, json_path = results.result_paths(out_dir, result.scenario.name, result.controller)
+    partial = result.partial is not None
+    csv_path, json_path = results.result_paths(out_dir, result.scenario.name, result.controller, partial)
     meta = results.metadata(result, csv_path.name)
     meta["engine"] = dict(name=ENGINE, **libcosim_versions())
     text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
     rows = result.data.tolist()
     results.write_files({csv_path: lambda f: results.write_csv_rows(f, result.names, rows),
-                         json_path: lambda f: f.write(text)})
+                         json_path: lambda f: f.write(text)}, before_commit)
+    if not partial:
+        for stale in results.result_paths(out_dir, result.scenario.name, result.controller, True):
+            stale.unlink(missing_ok=True)
     return csv_path, json_path

@@ -29,10 +29,11 @@ Faults (``runner.cosim.faults``): sensor faults change the controller's R and om
 are copied from the plant's outputs, actuator faults the applied torques after the saturation,
 disturbance faults the disturbance; a faulted run has the extra column ``runner.fault_active``.
 
-Nothing is lost: a non-OK status or Ctrl-C (SIGINT, caught by a handler that only sets a flag,
-checked once per communication point; a second Ctrl-C raises at once) ends the run with a
-``SimulationError`` or ``Interrupted`` whose ``partial`` is a ``RunResult`` of the rows completed
-before (marked by ``RunResult.partial``); the command line writes it as ``<controller>.partial.csv``.
+Nothing is lost: a non-OK status or Ctrl-C (SIGINT: the flag of ``runner.common.interrupt``, set
+by a handler that does nothing else, checked once per communication point; a second Ctrl-C
+raises at once) ends the run with a ``SimulationError`` or ``Interrupted`` whose ``partial`` is a
+``RunResult`` of the rows completed before (marked by ``RunResult.partial``); the command line
+writes it as ``<controller>.partial.csv``. Times in messages have the decimals of the step.
 
 Speed: all value-reference and value arrays are preallocated; the FMUs write their outputs
 straight into the preallocated result array (one fmi2GetReal per FMU and step, through ctypes
@@ -48,17 +49,14 @@ import atexit
 import ctypes
 import math
 import shutil
-import signal
 import sys
 import tempfile
-import threading
 import time as _time
 import zipfile
-from contextlib import contextmanager
 from ctypes import CFUNCTYPE, byref, c_char_p, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Dict, Iterator, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -75,7 +73,9 @@ from auvtf.plant import PlantParams
 from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 
+from ..common import interrupt
 from ..common.errors import Interrupted, SimulationError, UsageError
+from ..common.times import format_time
 from . import params as P
 from .faults import FAULT_COLUMN, Fault, FaultInjector
 from .fmus import fmu_file, sha256_of
@@ -255,6 +255,7 @@ class _Instance:
         self.errored = False
         self.initialized = False
         self.unzip_dir: Optional[str] = None
+        self.step: Optional[float] = None       # the communication step (times in messages)
         if not path.is_file():
             raise UsageError(f"FMU not found: {path} (build it with `python -m runner build`)")
         try:
@@ -302,7 +303,7 @@ class _Instance:
         elif status >= _ERROR:
             self.errored = True
         label = STATUS_NAMES[status] if 0 <= status < len(STATUS_NAMES) else f"illegal status {status}"
-        at = f" at t = {t!r}" if t is not None else ""
+        at = f" at t = {format_time(t, self.step) if self.step else repr(t)}" if t is not None else ""
         return SimulationError(f"{self.name}: {function}{at} returned {label}{self._log_suffix()}",
                                instance=self.name, function=function, time=t, status=label,
                                log_line=self.sink.last_line(self.name))
@@ -435,30 +436,6 @@ def _runs(pairs: Sequence[Tuple[int, int]]) -> List[Tuple[int, int, int]]:
     return runs
 
 
-@contextmanager
-def _sigint_flag() -> Iterator[List[bool]]:
-    """While the run lasts, SIGINT only sets ``flag[0]`` (the loop checks it once per point).
-
-    A second SIGINT raises KeyboardInterrupt at once (for an FMU that hangs). Outside the main
-    thread no handler can be installed; the flag then stays False.
-    """
-    flag = [False]
-
-    def handler(signum: int, frame: Any) -> None:
-        if flag[0]:
-            raise KeyboardInterrupt
-        flag[0] = True
-
-    if threading.current_thread() is not threading.main_thread():
-        yield flag
-        return
-    previous = signal.signal(signal.SIGINT, handler)
-    try:
-        yield flag
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def simulate(scenario: Scenario, controller: str = "proposed",
              controller_params: Optional[Mapping[str, Any]] = None,
              plant_params: Optional[Mapping[str, Any]] = None,
@@ -473,17 +450,16 @@ def simulate(scenario: Scenario, controller: str = "proposed",
     Raises UsageError (unknown controller/algorithm/parameter, missing FMU), SimulationError or
     Interrupted (Ctrl-C); the last two carry the completed rows as ``partial``.
     """
-    with _sigint_flag() as stop:
-        return _simulate(scenario, controller, controller_params, plant_params, algorithm, progress,
+    with interrupt.flag_for_run() as stop:
+        return _simulate(scenario, controller, controller_params, plant_params, algorithm,
+                         interrupt.with_events(progress, f"{scenario.name}/{controller}/{algorithm}"),
                          fmu_dir, tuple(faults), stop)
 
 
-def _simulate(scenario: Scenario, controller: str, controller_params: Optional[Mapping[str, Any]],
-              plant_params: Optional[Mapping[str, Any]], algorithm: str,
-              progress: Optional[ProgressCallback], fmu_dir: Optional[Path],
-              faults: Tuple[Fault, ...], stop: List[bool]) -> RunResult:
-    """``simulate`` with the interrupt flag ``stop`` installed."""
-    wall_start = _time.perf_counter()
+def _check_request(scenario: Scenario, controller: str, controller_params: Optional[Mapping[str, Any]],
+                   plant_params: Optional[Mapping[str, Any]], algorithm: str) -> Tuple[Any, Dict[str, Any],
+                                                                                       Dict[str, Any]]:
+    """The controller's spec and the validated plant and controller overrides (UsageError)."""
     if algorithm not in ALGORITHMS:
         raise UsageError(f"unknown algorithm {algorithm!r}: choose one of {', '.join(ALGORITHMS)}")
     if algorithm != "gauss-seidel":
@@ -494,15 +470,30 @@ def _simulate(scenario: Scenario, controller: str, controller_params: Optional[M
     spec = controller_spec(P.check_controller(controller))
     pover = check_overrides("plant", PlantParams, plant_params or {})
     cover = check_overrides("controller", spec.params, controller_params or {})
-    names = tuple(column_names(controller)) + ((FAULT_COLUMN,) if faults else ())
-    col = {name: i for i, name in enumerate(names)}
+    return spec, pover, cover
 
-    sink = _LogSink()
-    plant = _Instance(PLANT_INSTANCE, fmu_file(PLANT_MODEL, fmu_dir), sink)
-    ctrl = _Instance(CONTROLLER_INSTANCE, fmu_file(spec.fmu_name, fmu_dir), sink)
-    instances = (plant, ctrl)
 
-    # Value references in column order (plant outputs, controller outputs are contiguous blocks).
+@dataclass
+class _Wiring:
+    """What the stepping loop reads and writes: value references in column order (plant and
+    controller outputs are contiguous blocks) and the first columns of the row's blocks."""
+
+    p_out: List[int]
+    c_out: List[int]
+    p_in: List[int]
+    c_in: List[int]
+    p0: int                                  # plant outputs (getReal into the row)
+    c0: int                                  # controller outputs
+    r0: int                                  # runner signals
+    p_in0: int                               # plant input sources (setReal from the row)
+    c_from_plant: List[Tuple[int, int]]      # controller input <- plant output column
+    c_runner: Tuple[int, int, int, int]      # controller inputs theta_d, psi_d, tau_*_applied
+    cmd_cols: Tuple[int, int]                # tau_y_cmd, tau_z_cmd
+    fault_col: int                           # runner.fault_active, -1 without faults
+
+
+def _wire(plant: _Instance, ctrl: _Instance, spec: Any, col: Mapping[str, int], faults: bool) -> _Wiring:
+    """Check the FMUs against the core's signal tables and lay out the loop's transfers."""
     p_out = [plant.variable(s.name, "output").valueReference for s in plant_model.OUTPUTS]
     c_out = [ctrl.variable(s.name, "output").valueReference for s in spec.model.outputs_signals]
     for inst, expected in ((plant, plant_model.OUTPUTS), (ctrl, spec.model.outputs_signals)):
@@ -511,98 +502,143 @@ def _simulate(scenario: Scenario, controller: str, controller_params: Optional[M
             raise SimulationError(f"{inst.name}: {inst.path.name} has outputs the core does not "
                                   f"declare: {', '.join(extra)} (rebuild the FMUs)", instance=inst.name)
     p_in_names = [s.name for s in plant_model.INPUTS]
-    p_in = [plant.variable(n, "input").valueReference for n in p_in_names]
     c_in_names = [s.name for s in controller_model.INPUTS]
-    c_in = [ctrl.variable(n, "input").valueReference for n in c_in_names]
     for n in INITIAL_STATE_PARAMETERS:
         plant.variable(n, "parameter")
-
-    # Where the FMUs write (getReal into the row) and the plant reads (setReal from the row).
-    p0 = _block([col[f"plant.{s.name}"] for s in plant_model.OUTPUTS], "plant outputs")
-    c0 = _block([col[f"controller.{s.name}"] for s in spec.model.outputs_signals], "controller outputs")
-    r0 = _block([col[f"runner.{n}"] for n in RUNNER_SIGNALS], "runner signals")
-    p_in0 = _block([col[f"runner.{PLANT_INPUT_SOURCES[n]}"] for n in p_in_names], "plant input sources")
     # Controller inputs: plant outputs (memmove runs from the row) and four runner values.
     for n in c_in_names:
         if n not in CONTROLLER_RUNNER_INPUTS and f"plant.{n}" not in col:
             raise SimulationError(f"controller input {n!r} is neither a plant output nor a runner signal")
-    c_from_plant = [(i, col[f"plant.{n}"]) for i, n in enumerate(c_in_names) if n not in CONTROLLER_RUNNER_INPUTS]
     sensed = [f"R{i}{j}" for i in (1, 2, 3) for j in (1, 2, 3)] + ["omega_x", "omega_y", "omega_z"]
     if faults and c_in_names[:12] != sensed:
         raise SimulationError("controller inputs do not start with R11..R33, omega_x..omega_z "
                               "(the layout the fault injection relies on)")
     i_th, i_ps, i_ay, i_az = (c_in_names.index(n) for n in CONTROLLER_RUNNER_INPUTS)
+    return _Wiring(
+        p_out, c_out,
+        [plant.variable(n, "input").valueReference for n in p_in_names],
+        [ctrl.variable(n, "input").valueReference for n in c_in_names],
+        _block([col[f"plant.{s.name}"] for s in plant_model.OUTPUTS], "plant outputs"),
+        _block([col[f"controller.{s.name}"] for s in spec.model.outputs_signals], "controller outputs"),
+        _block([col[f"runner.{n}"] for n in RUNNER_SIGNALS], "runner signals"),
+        _block([col[f"runner.{PLANT_INPUT_SOURCES[n]}"] for n in p_in_names], "plant input sources"),
+        [(i, col[f"plant.{n}"]) for i, n in enumerate(c_in_names) if n not in CONTROLLER_RUNNER_INPUTS],
+        (i_th, i_ps, i_ay, i_az), (col["controller.tau_y_cmd"], col["controller.tau_z_cmd"]),
+        col.get(FAULT_COLUMN, -1))
 
+
+def _initialize(plant: _Instance, ctrl: _Instance, scenario: Scenario, algorithm: str,
+                pover: Mapping[str, Any], cover: Mapping[str, Any]) -> Dict[str, Dict[str, Any]]:
+    """Instantiate, set the parameters, initialize; the parameters the FMUs then use."""
+    for inst in (plant, ctrl):
+        inst.instantiate()
+    interrupt.event("instantiated")
+    phi, theta, psi = scenario.initial_euler
+    wx, wy, wz = scenario.initial_omega
+    plant.set_parameters(dict(pover, phi0=phi, theta0=theta, psi0=psi,
+                              omega_x0=wx, omega_y0=wy, omega_z0=wz))
+    # The topology's delay and the scenario's limit, where the controller FMU has them (a
+    # controller of another make may not) and the caller did not set them.
+    declared = set(ctrl.names_of("parameter"))
+    ctrl.set_parameters(dict({k: v for k, v in coupling_parameters(algorithm, scenario).items()
+                              if k in declared}, **cover))
+    for inst in (plant, ctrl):
+        inst.call("fmi2SetupExperiment", 0, 0.0, scenario.time(0), 0, 0.0)
+        inst.call("fmi2EnterInitializationMode")
+        inst.call("fmi2ExitInitializationMode")
+        inst.initialized = True
+    return {"plant": plant.read_parameters(), "controller": ctrl.read_parameters()}
+
+
+@dataclass
+class _Run:
+    """The run's record while it lasts: what a RunResult, complete or partial, is made of."""
+
+    scenario: Scenario
+    controller: str
+    algorithm: str
+    names: Tuple[str, ...]
+    data: np.ndarray
+    overrides: Dict[str, Dict[str, Any]]
+    instances: Tuple[_Instance, ...]
+    sink: _LogSink
+    faults: Tuple[Fault, ...]
+    wall_start: float
+    parameters: Dict[str, Dict[str, Any]] = field(default_factory=dict)
+    loop_time: float = 0.0
+    rows_done: List[int] = field(default_factory=lambda: [0])
+
+    def result(self, exc: Optional[BaseException] = None) -> RunResult:
+        """The complete result, or (for ``exc``) the rows completed before it, marked partial."""
+        k, info = self.data.shape[0], None
+        if exc is not None:
+            k = self.rows_done[0]
+            info = {"reason": str(exc), "rows": k, "rows_planned": self.data.shape[0],
+                    "interrupted": isinstance(exc, (Interrupted, KeyboardInterrupt)),
+                    "instance": getattr(exc, "instance", None), "function": getattr(exc, "function", None),
+                    "time": getattr(exc, "time", None), "status": getattr(exc, "status", None)}
+        data = self.data if exc is None else self.data[:k].copy()
+        return RunResult(self.scenario, self.controller, self.algorithm, self.names, data, self.parameters,
+                         self.overrides, {inst.name: inst.info for inst in self.instances},
+                         _time.perf_counter() - self.wall_start, self.loop_time, self.sink.records(),
+                         self.faults, info)
+
+
+def _interruption(scenario: Scenario, rows: int, planned: int) -> Interrupted:
+    """The Interrupted of a run stopped after ``rows`` rows (at t = the time of the next one)."""
+    if rows == 0:
+        return Interrupted("interrupted before the first step", time=None)
+    t = scenario.time(rows) if rows < planned else scenario.stop_time
+    return Interrupted(f"interrupted at t = {format_time(t, scenario.step)} s", time=t)
+
+
+def _simulate(scenario: Scenario, controller: str, controller_params: Optional[Mapping[str, Any]],
+              plant_params: Optional[Mapping[str, Any]], algorithm: str,
+              progress: Optional[ProgressCallback], fmu_dir: Optional[Path],
+              faults: Tuple[Fault, ...], stop: List[bool]) -> RunResult:
+    """``simulate`` with the interrupt flag ``stop`` installed."""
+    wall_start = _time.perf_counter()
+    spec, pover, cover = _check_request(scenario, controller, controller_params, plant_params, algorithm)
+    names = tuple(column_names(controller)) + ((FAULT_COLUMN,) if faults else ())
+    col = {name: i for i, name in enumerate(names)}
+    sink = _LogSink()
+    plant = _Instance(PLANT_INSTANCE, fmu_file(PLANT_MODEL, fmu_dir), sink)
+    ctrl = _Instance(CONTROLLER_INSTANCE, fmu_file(spec.fmu_name, fmu_dir), sink)
+    plant.step = ctrl.step = scenario.step
+    w = _wire(plant, ctrl, spec, col, bool(faults))
     n = scenario.steps
-    ncols = len(names)
-    data = np.zeros((n + 1, ncols), dtype=np.float64)
-    overrides = {"plant": pover, "controller": cover}
+    run = _Run(scenario, controller, algorithm, names, np.zeros((n + 1, len(names)), dtype=np.float64),
+               {"plant": pover, "controller": cover}, (plant, ctrl), sink, faults, wall_start)
     injector = FaultInjector(faults, scenario, n) if faults else None
-    rows_done = [0]
-    parameters: Dict[str, Dict[str, Any]] = {}
-    loop_time = 0.0
-
-    def partial_result(reason: str, exc: BaseException) -> RunResult:
-        k = rows_done[0]
-        info = {"reason": reason, "rows": k, "rows_planned": n + 1,
-                "interrupted": isinstance(exc, (Interrupted, KeyboardInterrupt)),
-                "instance": getattr(exc, "instance", None), "function": getattr(exc, "function", None),
-                "time": getattr(exc, "time", None), "status": getattr(exc, "status", None)}
-        return RunResult(scenario, controller, algorithm, names, data[:k].copy(), parameters, overrides,
-                         {inst.name: inst.info for inst in instances}, _time.perf_counter() - wall_start,
-                         loop_time, sink.records(), faults, info)
-
     try:
-        for inst in instances:
-            inst.instantiate()
-        phi, theta, psi = scenario.initial_euler
-        wx, wy, wz = scenario.initial_omega
-        plant.set_parameters(dict(pover, phi0=phi, theta0=theta, psi0=psi,
-                                  omega_x0=wx, omega_y0=wy, omega_z0=wz))
-        # The topology's delay and the scenario's limit, where the controller FMU has them (a
-        # controller of another make may not) and the caller did not set them.
-        declared = set(ctrl.names_of("parameter"))
-        ctrl.set_parameters(dict({k: v for k, v in coupling_parameters(algorithm, scenario).items()
-                                  if k in declared}, **cover))
-        for inst in instances:
-            inst.call("fmi2SetupExperiment", 0, 0.0, scenario.time(0), 0, 0.0)
-            inst.call("fmi2EnterInitializationMode")
-            inst.call("fmi2ExitInitializationMode")
-            inst.initialized = True
-        parameters.update(plant=plant.read_parameters(), controller=ctrl.read_parameters())
-
+        run.parameters.update(_initialize(plant, ctrl, scenario, algorithm, pover, cover))
+        interrupt.event("stepping")
         loop_start = _time.perf_counter()
         try:
-            _loop(scenario, plant, ctrl, algorithm, data, p_out, c_out, p_in, c_in, p0, c0, r0,
-                  p_in0, c_from_plant, (i_th, i_ps, i_ay, i_az),
-                  (col["controller.tau_y_cmd"], col["controller.tau_z_cmd"]), progress,
-                  injector, col.get(FAULT_COLUMN, -1), stop, rows_done)
+            _loop(scenario, plant, ctrl, algorithm, run.data, w.p_out, w.c_out, w.p_in, w.c_in, w.p0, w.c0,
+                  w.r0, w.p_in0, w.c_from_plant, w.c_runner, w.cmd_cols, progress, injector, w.fault_col,
+                  stop, run.rows_done)
         finally:
-            loop_time = _time.perf_counter() - loop_start
+            run.loop_time = _time.perf_counter() - loop_start
     except BaseException as exc:
-        for inst in reversed(instances):
+        for inst in reversed(run.instances):
             inst.close()
         if stop[0] or isinstance(exc, KeyboardInterrupt):
-            k = rows_done[0]
-            t_at = scenario.time(k) if k <= n else None
-            err: BaseException = Interrupted(f"interrupted at t = {t_at!r} s ({k} of {n + 1} rows computed)",
-                                             time=t_at)
+            err: BaseException = _interruption(scenario, run.rows_done[0], n + 1)
         elif isinstance(exc, SimulationError):
             err = exc
         else:
             raise
-        if rows_done[0] > 0:
-            err.partial = partial_result(str(err), err)  # type: ignore[attr-defined]
+        if run.rows_done[0] > 0:
+            err.partial = run.result(err)  # type: ignore[attr-defined]
         if err is exc:
             raise
         raise err from None
-    problems = [p for p in (inst.close() for inst in reversed(instances)) if p is not None]
+    problems = [p for p in (inst.close() for inst in reversed(run.instances)) if p is not None]
     if problems:
-        problems[0].partial = partial_result(str(problems[0]), problems[0])
+        problems[0].partial = run.result(problems[0])
         raise problems[0]
-    return RunResult(scenario, controller, algorithm, names, data, parameters, overrides,
-                     {inst.name: inst.info for inst in instances},
-                     _time.perf_counter() - wall_start, loop_time, sink.records(), faults)
+    return run.result()
 
 
 @dataclass

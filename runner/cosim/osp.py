@@ -58,7 +58,7 @@ import sys
 import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 from xml.etree import ElementTree as ET
 
 from fmpy import read_model_description
@@ -72,6 +72,7 @@ from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 
 from ..common.errors import SimulationError, UsageError
+from ..common.files import WriteGroup, write_files, write_group
 from . import params as P
 from .fmus import fmu_file, sha256_of
 from .master import PLANT_MODEL, check_overrides
@@ -259,25 +260,11 @@ def _check_wiring(variables: Mapping[str, Mapping[str, Any]], links: Sequence[Co
                                       "times in the exported system (expected once)", instance=inst)
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _copy_atomic(src: Path, dest: Path) -> None:
+def _stage_copy(group: WriteGroup, src: Path, dest: Path) -> None:
+    """Copy ``src`` to a temporary file beside ``dest``, renamed to ``dest`` when ``group`` commits."""
     tmp = dest.with_name(f".{dest.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        shutil.copyfile(src, tmp)
-        os.replace(tmp, dest)
-    finally:
-        tmp.unlink(missing_ok=True)
+    group.move(tmp, dest)
+    shutil.copyfile(src, tmp)
 
 
 def _readme(scenario: Scenario, controller: str, fmus: Mapping[str, str], step_ns: int) -> str:
@@ -324,12 +311,16 @@ def libpython_path() -> str:
 def export_osp(scenario: Scenario, controller: str, out_dir: Path | str,
                controller_params: Optional[Mapping[str, Any]] = None,
                plant_params: Optional[Mapping[str, Any]] = None,
-               fmu_dir: Optional[Path | str] = None) -> Export:
+               fmu_dir: Optional[Path | str] = None,
+               before_commit: Optional[Callable[[], None]] = None) -> Export:
     """Write the libcosim system of ``scenario`` with ``controller`` into ``out_dir``.
 
     ``fmu_dir`` holds the built FMUs (default ``build/fmu``); they are copied, so the directory
-    is self-contained and relocatable. Existing files of a previous export are replaced (each
-    file atomically); other files in ``out_dir`` are left alone. Raises UsageError (unknown
+    is self-contained and relocatable. Every file is first written to a temporary file beside its
+    final name; ``before_commit()`` is called when all are complete (the command's point of no
+    return: if it raises, every temporary file is removed, and ``out_dir`` too if this call
+    created it) and then all are renamed into place, replacing the files of a previous export;
+    other files in ``out_dir`` are left alone. Raises UsageError (unknown
     controller or parameter, missing FMU, a step libcosim cannot represent) or SimulationError
     (an FMU that does not follow the contract).
     """
@@ -359,10 +350,7 @@ def export_osp(scenario: Scenario, controller: str, out_dir: Path | str,
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise UsageError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
     fmu_names = {inst: path.name for inst, path in sources.items()}
-    for inst, path in sources.items():
-        _copy_atomic(path, out / path.name)
     doc = system_structure(scenario, fmu_names, typed, links)
     xml = ET.tostring(doc.getroot(), encoding="utf-8", xml_declaration=True) + b"\n"
     manifest = {
@@ -378,8 +366,13 @@ def export_osp(scenario: Scenario, controller: str, out_dir: Path | str,
         "fmus": {inst: {"file": path.name, "sha256": sha256_of(path)} for inst, path in sources.items()},
         "connections": [dataclasses.asdict(c) for c in links],
     }
-    _write_atomic(out / MANIFEST_FILE, (json.dumps(manifest, indent=2, allow_nan=False) + "\n").encode())
-    _write_atomic(out / README_FILE, _readme(scenario, controller, fmu_names, step_ns).encode())
-    _write_atomic(out / SYSTEM_FILE, xml)
+    texts = {out / MANIFEST_FILE: json.dumps(manifest, indent=2, allow_nan=False) + "\n",
+             out / README_FILE: _readme(scenario, controller, fmu_names, step_ns),
+             out / SYSTEM_FILE: xml.decode("utf-8")}
+    with write_group(before_commit) as group:
+        group.make_dirs(out)
+        for path in sources.values():
+            _stage_copy(group, path, out / path.name)
+        write_files({path: (lambda f, text=text: f.write(text)) for path, text in texts.items()})
     return Export(out, out / SYSTEM_FILE, {inst: out / name for inst, name in fmu_names.items()},
                   dict(sources), step_ns, scenario.steps)

@@ -10,12 +10,13 @@ parameters the FMUs actually used (read back after initialization) and the overr
 requested, the FMUs (path, GUID, SHA-256), package versions, algorithm, steps, wall time and the
 FMUs' log messages.
 
-Atomicity: each file is written to a temporary file in the target directory, flushed and fsynced,
-and only then renamed over the final name (``os.replace``); the CSV and the JSON are both fully
-written before either is renamed. A crash leaves either the previous files or the new ones, never
-a half-written file under a final name.
+Atomicity (``runner.common.files.write_files``): each file is written to a temporary file in the
+target directory, flushed and fsynced, and only then renamed over the final name
+(``os.replace``); the CSV and the JSON are both fully written before either is renamed. A crash
+leaves either the previous files or the new ones, never a half-written file under a final name.
 
-Partial runs: a run that ended early (an FMU error, Ctrl-C) is written, with the rows completed
+Partial runs: a run that ended early (an FMU error, Ctrl-C during the steps, or Ctrl-C after the
+last step but before its files were renamed into place) is written, with the rows completed
 before, as ``<controller>.partial.csv`` and ``<controller>.partial.json`` (same format; the JSON
 has a ``partial`` entry saying why and where it stopped), never under the final names; a complete
 result of an earlier run under the final names is left as it was. A complete run removes the
@@ -29,15 +30,15 @@ import dataclasses
 import datetime as _dt
 import importlib.metadata
 import json
-import os
 import platform
-import secrets
 from pathlib import Path
-from typing import IO, Any, Dict, Iterable, List, Mapping, Sequence, Tuple
+from typing import IO, Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..common.errors import ResultFileError
+from ..common import interrupt
+from ..common.errors import Interrupted, ResultFileError
+from ..common.files import write_files
 from . import faults as _faults
 from .master import RunResult
 
@@ -106,59 +107,19 @@ def write_csv_rows(f: IO[str], names: Sequence[str], rows: Iterable[Sequence[flo
         f.write(",".join(map(repr, row)) + "\n")
 
 
-class _AtomicFile:
-    """A temporary file beside ``path``; ``commit()`` renames it over ``path``, ``discard()`` removes it."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        # os.open with 0o666 (not mkstemp's 0o600): the final file gets the usual umask mode.
-        self.tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-        fd = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        self.file = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
-
-    def finish(self) -> None:
-        """Flush the data to disk (before any rename)."""
-        self.file.flush()
-        os.fsync(self.file.fileno())
-        self.file.close()
-
-    def commit(self) -> None:
-        os.replace(self.tmp, self.path)
-
-    def discard(self) -> None:
-        if not self.file.closed:
-            self.file.close()
-        self.tmp.unlink(missing_ok=True)
-
-
-def write_files(contents: Mapping[Path, Any]) -> None:
-    """Write several files atomically: ``contents`` maps path -> writer(file) callable.
-
-    All temporary files are completed before the first rename; on any error every temporary
-    file is removed and no final file is touched.
-    """
-    pending: List[_AtomicFile] = []
-    try:
-        for path, writer in contents.items():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            af = _AtomicFile(path)
-            pending.append(af)
-            writer(af.file)
-            af.finish()
-        for af in pending:
-            af.commit()
-    finally:
-        for af in pending:
-            af.discard()
-
-
 def write_csv(path: Path | str, names: Sequence[str], data: np.ndarray) -> None:
     """Write one CSV atomically (``names`` header, then the rows of ``data``)."""
     write_files({Path(path): lambda f: write_csv_rows(f, names, data.tolist())})
 
 
-def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
-    """Write a run's CSV and JSON atomically (``.partial`` names for a partial run); their paths."""
+def write_result(result: RunResult, out_dir: Path | str,
+                 before_commit: Optional[Callable[[], None]] = None) -> Tuple[Path, Path]:
+    """Write a run's CSV and JSON atomically (``.partial`` names for a partial run); their paths.
+
+    ``before_commit`` is called once both temporary files are complete, before the renames (the
+    command's point of no return, ``runner.common.interrupt.commit``; if it raises, nothing is
+    renamed).
+    """
     partial = result.partial is not None
     csv_path, json_path = result_paths(out_dir, result.scenario.name, result.controller, partial)
     meta = metadata(result, csv_path.name)
@@ -166,31 +127,50 @@ def write_result(result: RunResult, out_dir: Path | str) -> Tuple[Path, Path]:
     write_files({
         csv_path: lambda f: write_csv_rows(f, result.names, result.data.tolist()),
         json_path: lambda f: f.write(text),
-    })
+    }, before_commit)
     if not partial:
         for stale in result_paths(out_dir, result.scenario.name, result.controller, True):
             stale.unlink(missing_ok=True)
     return csv_path, json_path
 
 
-def keep_partial(exc: BaseException, out_dir: Path | str) -> None:
+def keep_partial(exc: BaseException, out_dir: Path | str,
+                 write: Callable[[RunResult, Path | str], Tuple[Path, Path]] = write_result) -> None:
     """Write the partial result an exception from the master carries, and name it in its message.
 
     For a ``SimulationError`` or ``Interrupted`` with a ``partial`` run: the files are written
-    (``write_result``) and "; partial results (k of n rows) in PATH" is appended to the one-line
-    message; if they cannot be written, the reason is appended instead. No-op otherwise.
+    (``write``, default ``write_result``; a further Ctrl-C does not interrupt it) and
+    "; partial results (k of n rows) in PATH" is appended to the one-line message; if they
+    cannot be written, the reason is appended instead. An ``Interrupted`` without rows gets
+    "; nothing written". No-op otherwise.
     """
     partial = getattr(exc, "partial", None)
-    if partial is None or not exc.args:
+    if not exc.args:
+        return
+    if partial is None:
+        if isinstance(exc, Interrupted):
+            exc.args = (f"{exc.args[0]}; nothing written",) + tuple(exc.args[1:])
         return
     info = partial.partial or {}
     try:
-        csv_path, _ = write_result(partial, out_dir)
+        with interrupt.shielded():
+            csv_path, _ = write(partial, out_dir)
     except OSError as err:
         note = f"; the partial results could not be written: {err.strerror or err}"
     else:
         note = f"; partial results ({info.get('rows')} of {info.get('rows_planned')} rows) in {csv_path}"
     exc.args = (f"{exc.args[0]}{note}",) + tuple(exc.args[1:])
+
+
+def interrupted_after_stepping(result: RunResult,
+                               message: str = "interrupted before the results were written") -> Interrupted:
+    """The ``Interrupted`` of a run whose stepping had finished: all its rows, marked partial."""
+    exc = Interrupted(message)
+    rows = result.data.shape[0]
+    result.partial = {"reason": message, "rows": rows, "rows_planned": rows, "interrupted": True,
+                      "instance": None, "function": None, "time": None, "status": None}
+    exc.partial = result
+    return exc
 
 
 def read_csv(path: Path | str) -> Dict[str, np.ndarray]:
