@@ -4,13 +4,15 @@
 importing only those below it (``tests/test_architecture.py`` holds the code to this):
 
 - ``runner.cli``: the command line; uses every package, and nothing imports it but
-  ``runner.__main__``.
+  ``runner.__main__`` (the entry point, which installs the SIGINT handler of
+  ``runner.common.interrupt`` before it imports the command line).
 - ``runner.study`` (compare, metrics, plots, report, actuator floor, README tables) and
   ``runner.checks`` (validate against references, fuzz the FMUs): each uses ``runner.cosim``,
   neither uses the other.
 - ``runner.cosim``: scenarios, parameters, faults, the fmpy master, result files, the OSP export,
   the libcosim engine, building the FMUs, the plant's attitude error and the acceptance bound.
-- ``runner.common``: errors, progress bar, text tables, process exit; no other runner package.
+- ``runner.common``: errors, progress bar, text tables, process exit, Ctrl-C (interrupt), atomic
+  files, times in messages; no other runner package.
 
 Beneath them all the core, ``auvtf`` (``fmu_src/auvtf``), which imports nothing of the runner.
 """

@@ -11,8 +11,11 @@
 
 Exit status: 0 success, 2 user error (``UsageError``: one line ``error: ...`` on stderr, no
 traceback), 1 simulation or build failure (``run`` keeps the rows computed before an FMU error
-as ``<controller>.partial.csv``), 130 when ``run`` is interrupted by Ctrl-C (partial file too). Each sub-command is one entry of ``COMMANDS`` (a
-parser-setup function and a handler), so new commands plug in without touching ``main``.
+as ``<controller>.partial.csv``), 130 when a command is interrupted by Ctrl-C at any moment
+(one line ``interrupted ...`` on stderr, never a traceback; ``run`` keeps the rows computed so
+far as ``<controller>.partial.csv``; ``runner.common.interrupt``). Each sub-command is one entry
+of ``COMMANDS`` (a parser-setup function and a handler), so new commands plug in without
+touching ``main``.
 """
 
 from __future__ import annotations
@@ -23,8 +26,9 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping, NoReturn, Optional, Sequence
+from typing import Any, Callable, Dict, List, Mapping, NoReturn, Optional, Sequence, Tuple
 
+from .common import interrupt
 from .common.errors import Interrupted, RunnerError, SimulationError, UsageError
 from .common.process import exit_process
 from .common.tables import text_table
@@ -87,7 +91,11 @@ def _setup_build(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_build(args: argparse.Namespace) -> int:
-    build_fmus(_fmu_dir(args), force=args.force, log=print)
+    def log(line: str) -> None:
+        print(line)
+        interrupt.check("interrupted; the FMUs built before are in place")
+
+    build_fmus(_fmu_dir(args), force=args.force, log=log)
     return 0
 
 
@@ -148,52 +156,119 @@ def _overrides(spec: Any, controller: str, sets: Sequence[str]) -> Dict[str, Dic
                                              "controller": spec.controller_overrides(controller)})
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from .common.progress import ProgressBar
-    from .cosim import faults, master, results, scenarios
-    from .study import summary
+#: Where an interrupt before the first step of ``run`` leaves things.
+BEFORE_RUN = "interrupted before the simulation started; nothing written"
 
-    spec = scenarios.load(args.scenario)
-    controller = args.controller
-    overrides = _overrides(spec, controller, args.sets)
+
+def _build(args: argparse.Namespace, fmu_dir: Path, message: str) -> None:
+    """Bring the FMUs up to date unless --no-build; an interrupt stops it between two FMUs."""
+    if args.no_build:
+        return
+
+    def log(line: str) -> None:
+        build_log(line)
+        interrupt.check(message)
+
+    build_fmus(fmu_dir, log=log)
+    interrupt.event("built")
+
+
+def _run_engine(args: argparse.Namespace) -> str:
+    """The algorithm of ``run`` (UsageError for options the engine cannot honour)."""
     if args.engine == "libcosim":
         from .cosim import libcosim_engine
-        if spec.faults:
-            raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
-                             "--engine libcosim cannot run them")
         libcosim_engine.require_libcosimpy()
         if args.algorithm not in (None, "jacobi"):
             raise UsageError("--engine libcosim runs libcosim's fixed-step (Jacobi) algorithm on the "
                              "exported system: use --algorithm jacobi or leave it out")
-        algorithm = "jacobi"
-    else:
-        if args.export_dir is not None:
-            raise UsageError("--export-dir needs --engine libcosim")
-        algorithm = args.algorithm or "gauss-seidel"
-    _check_writable(Path(args.out) / spec.name)
-    fmu_dir = _fmu_dir(args)
-    if not args.no_build:
-        build_fmus(fmu_dir, log=build_log)
+        return "jacobi"
+    if args.export_dir is not None:
+        raise UsageError("--export-dir needs --engine libcosim")
+    return args.algorithm or "gauss-seidel"
+
+
+def _libcosim_progress(bar: Any, scenario: Any) -> Callable[[int, int], None]:
+    """libcosim's progress hook: the bar, and an interrupt between two chunks of steps (the
+    libcosim engine samples its rows at the end, so an interrupted run keeps none)."""
+    from .common.times import format_time
+
+    def progress(done: int, total: int) -> None:
+        if bar is not None:
+            bar(done, total)
+        interrupt.event(f"libcosim rows {done}")
+        interrupt.check(f"interrupted at t = {format_time(scenario.time(min(done, total - 1)), scenario.step)} s "
+                        "(the libcosim engine keeps no partial rows)")
+
+    return progress
+
+
+def _simulate_run(args: argparse.Namespace, spec: Any, overrides: Mapping[str, Any], algorithm: str,
+                  fmu_dir: Path) -> Any:
+    """The co-simulation of ``run``; an FMU error or interrupt keeps the rows computed so far."""
+    from .common.progress import ProgressBar
+    from .cosim import master, results
+
     show = args.progress if args.progress is not None else sys.stderr.isatty()
-    bar = ProgressBar(f"{spec.name}/{controller}") if show else None
+    bar = ProgressBar(f"{spec.name}/{args.controller}") if show else None
     try:
         if args.engine == "libcosim":
-            result = libcosim_engine.run_libcosim(spec.scenario, controller, overrides["controller"],
-                                                  overrides["plant"], bar, fmu_dir, args.export_dir)
-        else:
-            result = master.simulate(spec.scenario, controller, overrides["controller"],
-                                     overrides["plant"], algorithm, bar, fmu_dir, spec.faults)
+            from .cosim import libcosim_engine
+            return libcosim_engine.run_libcosim(spec.scenario, args.controller, overrides["controller"],
+                                                overrides["plant"], _libcosim_progress(bar, spec.scenario),
+                                                fmu_dir, args.export_dir)
+        return master.simulate(spec.scenario, args.controller, overrides["controller"],
+                               overrides["plant"], algorithm, bar, fmu_dir, spec.faults)
     except (SimulationError, Interrupted) as exc:
+        if bar is not None:
+            bar.clear()
+            bar = None
         results.keep_partial(exc, args.out)      # <controller>.partial.csv/.json, named in the message
         raise
     finally:
         if bar is not None:
             bar.close()
-    write = libcosim_engine.write_result if args.engine == "libcosim" else results.write_result
+
+
+def _write_run(result: Any, args: argparse.Namespace) -> Tuple[Path, Path]:
+    """Write the result of ``run``; an interrupt before its files are in place keeps it as
+    ``<controller>.partial.csv|json`` (all rows) and leaves any earlier final files as they were."""
+    from .cosim import results
+    write = results.write_result
+    if args.engine == "libcosim":
+        from .cosim import libcosim_engine
+        write = libcosim_engine.write_result
+    interrupt.event("writing")
     try:
-        csv_path, json_path = write(result, args.out)
+        interrupt.check()
+        return write(result, args.out, before_commit=interrupt.commit)
+    except Interrupted:
+        exc = results.interrupted_after_stepping(result)
+        results.keep_partial(exc, args.out, write)
+        raise exc from None
     except OSError as exc:
         raise UsageError(f"cannot write the results under {args.out}: {exc}") from None
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .cosim import faults, scenarios
+    from .study import summary
+    interrupt.event("imported cosim")
+    interrupt.check(BEFORE_RUN)
+
+    spec = scenarios.load(args.scenario)
+    controller = args.controller
+    overrides = _overrides(spec, controller, args.sets)
+    if args.engine == "libcosim" and spec.faults:
+        raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
+                         "--engine libcosim cannot run them")
+    algorithm = _run_engine(args)
+    _check_writable(Path(args.out) / spec.name)
+    fmu_dir = _fmu_dir(args)
+    _build(args, fmu_dir, BEFORE_RUN)
+    interrupt.check(BEFORE_RUN)
+    result = _simulate_run(args, spec, overrides, algorithm, fmu_dir)
+    interrupt.event("stepped")
+    csv_path, json_path = _write_run(result, args)
     cols = result.columns
     err = summary.final_error_norm(cols)
     sat = summary.time_in_saturation(cols, spec.scenario)
@@ -225,6 +300,9 @@ def _setup_export_osp(p: argparse.ArgumentParser) -> None:
 
 def _cmd_export_osp(args: argparse.Namespace) -> int:
     from .cosim import osp, scenarios
+    interrupt.event("imported cosim")
+    stopped = f"interrupted before the system was written; nothing written to {args.out}"
+    interrupt.check(stopped)
 
     spec = scenarios.load(args.scenario)
     if spec.faults:
@@ -232,11 +310,11 @@ def _cmd_export_osp(args: argparse.Namespace) -> int:
                          "an exported system cannot reproduce them")
     overrides = _overrides(spec, args.controller, args.sets)
     fmu_dir = _fmu_dir(args)
-    if not args.no_build:
-        build_fmus(fmu_dir, log=build_log)
+    _build(args, fmu_dir, stopped)
+    interrupt.event("exporting")
     try:
         exp = osp.export_osp(spec.scenario, args.controller, Path(args.out), overrides["controller"],
-                             overrides["plant"], fmu_dir)
+                             overrides["plant"], fmu_dir, before_commit=lambda: interrupt.commit(stopped))
     except OSError as exc:
         raise UsageError(f"cannot write the system into {args.out}: {exc}") from None
     sc = spec.scenario
@@ -391,7 +469,12 @@ def _setup_validate(p: argparse.ArgumentParser) -> None:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     from .checks.validate import format_report, validate_files
+    interrupt.event("validating")
+    stopped = "interrupted before the comparison was complete; nothing reported"
+    interrupt.check(stopped)
     outcome = validate_files(args.result, args.reference, args.rtol, args.atol)
+    interrupt.event("validated")
+    interrupt.commit(stopped)
     print("\n".join(format_report(outcome)))
     return 0 if outcome.passed else 1
 
@@ -405,8 +488,8 @@ def _setup_readme(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_readme(args: argparse.Namespace) -> int:
+    from .common.files import write_files
     from .study.readme import rewrite, tables
-    from .cosim.results import write_files
     path = Path(args.readme)
     try:
         text = path.read_text(encoding="utf-8")
@@ -421,7 +504,7 @@ def _cmd_readme(args: argparse.Namespace) -> int:
         print(f"{path}: tables agree with {args.results}/metrics.json")
         return 0
     if new != text:
-        write_files({path: lambda f: f.write(new)})
+        write_files({path: lambda f: f.write(new)}, before_commit=interrupt.commit)
     print(f"{path}: tables {'rewritten' if new != text else 'already'} from {args.results}/metrics.json")
     return 0
 
@@ -467,25 +550,49 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Entry point; returns the exit status (user errors print one line and return 2)."""
+    """Entry point; returns the exit status (user errors print one line and return 2, an
+    interrupt one line and 130)."""
     try:
+        interrupt.event("imported cli")
+        interrupt.check(interrupt.AT_START)
         args = build_parser().parse_args(argv)
-        return args.handler(args)
-    except RunnerError as exc:
+        interrupt.event("parsed")
+        interrupt.check(interrupt.AT_START)
+        status = args.handler(args)
+        interrupt.check()                 # an interrupt the command did not act on
+        return status
+    except BaseException as exc:          # noqa: B902 - every exception while interrupted is the one line
+        return _failure(exc)
+
+
+def _failure(exc: BaseException) -> int:
+    """The one line and exit status of an exception that ended a command (re-raised if it is
+    neither an interrupt, a RunnerError nor a broken pipe: a bug shows its traceback).
+
+    Any exception raised while an interrupt is pending counts as the interrupt: it may have been
+    caused by it (a build child stopped by the terminal's Ctrl-C, a KeyboardInterrupt from a
+    second Ctrl-C, which numpy's import turns into an ImportError)."""
+    if isinstance(exc, (Interrupted, KeyboardInterrupt)) or interrupt.pending():
+        interrupt.ignore()
+        text = str(exc) if isinstance(exc, Interrupted) else ""
+        print(text or interrupt.DEFAULT_MESSAGE, file=sys.stderr)
+        return Interrupted.exit_status
+    if isinstance(exc, RunnerError):
         print(f"error: {exc}", file=sys.stderr)
         return exc.exit_status
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:
+    if isinstance(exc, BrokenPipeError):
         # Output piped into e.g. `head`: stop quietly (and keep Python from complaining at exit).
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    raise exc
 
 
 def console_main(argv: Optional[Sequence[str]] = None) -> NoReturn:
-    """Entry point of ``python -m runner`` and the ``auvtf`` console script: ``main``, then
+    """Entry point of ``python -m runner`` and the ``auvtf`` console script (both through
+    ``runner.__main__.main``, which installs the SIGINT handler first): ``main``, then
     ``exit_process`` (without pythonfmu's library destructors)."""
+    if not interrupt.installed():
+        interrupt.install()               # called directly (an ``auvtf`` script of an older install)
     try:
         status = main(argv)
     except SystemExit as exc:           # argparse --help and friends

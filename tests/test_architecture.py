@@ -22,7 +22,7 @@ ALLOWED: Dict[str, Set[str]] = {
     "study": {"common", "cosim"},
     "checks": {"common", "cosim"},
     "cli": {"common", "cosim", "study", "checks"},
-    "main": {"cli"},
+    "main": {"cli", "common"},        # common: the SIGINT handler, installed before the imports
     "studies": {"common", "cosim", "study", "checks"},
 }
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -114,21 +115,23 @@ def test_ctrl_c_keeps_a_partial_file_and_exits_130(tmp_path):
                             stderr=subprocess.PIPE)
     seen = b""
     deadline = time.monotonic() + 120
-    while b"% " not in seen and time.monotonic() < deadline:      # the run is stepping
+    while b"% " not in seen and time.monotonic() < deadline:      # the run is stepping (2000 rows done)
         seen += os.read(proc.stderr.fileno(), 256)
-    time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     stderr = (seen + err).decode()
     assert proc.returncode == 130, stderr
-    last = stderr.strip().splitlines()[-1]
-    assert last.startswith("error: interrupted at t = ") and "rows computed); partial results (" in last, last
+    last = stderr.strip().splitlines()[-1]          # after the progress bar, which it erases
+    m = re.fullmatch(r"interrupted at t = (\d+\.\d) s; partial results \((\d+) of 200001 rows\) in "
+                     + re.escape(str(Path("res/short/proposed.partial.csv"))), last)
+    assert m, last
     assert "Traceback" not in stderr
     d = tmp_path / "res" / "short"
     assert not (d / "proposed.csv").exists() and not (d / "proposed.json").exists()
     meta = json.loads((d / "proposed.partial.json").read_text())
     rows = meta["partial"]["rows"]
-    assert meta["partial"]["interrupted"] is True and 0 < rows < 200001
+    assert meta["partial"]["interrupted"] is True and 2000 <= rows < 200001
+    assert int(m.group(2)) == rows and float(m.group(1)) == round(rows * 0.1, 1)
     cols = read_csv(d / "proposed.partial.csv")
     assert len(cols["time"]) == rows
 

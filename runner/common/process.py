@@ -12,12 +12,20 @@ from __future__ import annotations
 
 import atexit
 import os
+import signal
 import sys
+import threading
 from typing import NoReturn
 
 
 def exit_process(status: int) -> NoReturn:
-    """Flush, run the ``atexit`` callbacks (temporary directories), then ``os._exit(status)``."""
+    """Flush, run the ``atexit`` callbacks (temporary directories), then ``os._exit(status)``.
+
+    SIGINT is ignored from here on: the exit status is decided, and a Ctrl-C now would only
+    interrupt the exit callbacks (a traceback, temporary directories left behind).
+    """
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         atexit._run_exitfuncs()
     finally:

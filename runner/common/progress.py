@@ -33,3 +33,11 @@ class ProgressBar:
             self.stream.write("\n")
             self.stream.flush()
             self._shown = False
+
+    def clear(self) -> None:
+        """Erase the bar (only if something was drawn): a run that ends with a one-line message
+        leaves that line alone on the terminal."""
+        if self._shown:
+            self.stream.write("\r" + " " * (len(self.label) + self.width + 30) + "\r")
+            self.stream.flush()
+            self._shown = False
