@@ -14,6 +14,8 @@ from __future__ import annotations
 import multiprocessing as mp
 import os
 import queue
+import shutil
+import signal
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -25,7 +27,9 @@ import numpy as np
 
 from auvtf.scenario import Scenario
 
-from ..common.errors import RunnerError, UsageError
+from ..common import interrupt
+from ..common.errors import Interrupted, RunnerError, UsageError
+from ..common.files import NewDirs, write_group
 
 PAPER_SCENARIOS = ("scenario1", "scenario2")
 
@@ -81,18 +85,46 @@ def _init_worker(progress: "mp.Queue[Tuple[int, int, int]]") -> None:
 
 
 def _run(task: RunTask) -> RunOutcome:
-    """Worker: one co-simulation, written to disk, returned as columns."""
+    """Worker: one co-simulation, written to disk, returned as columns.
+
+    Interrupted (the parent forwards its SIGINT; a Ctrl-C in the terminal reaches the worker
+    too): the rows computed so far are written as ``<controller>.partial.csv|json`` here, and the
+    ``Interrupted`` that goes back to the parent says where (``kept``), without the rows.
+    """
     from ..cosim import master, results
 
     def report(done: int, total: int) -> None:
         if _PROGRESS is not None:
             _PROGRESS.put((task.index, done, total))
 
-    result = master.simulate(task.scenario, task.controller, task.controller_params,
-                             task.plant_params, task.algorithm, report, task.fmu_dir)
-    csv_path, json_path = results.write_result(result, task.out_dir)
+    interrupt.check("interrupted before the run started")
+    result = None
+    try:
+        result = master.simulate(task.scenario, task.controller, task.controller_params,
+                                 task.plant_params, task.algorithm, report, task.fmu_dir)
+        interrupt.check()
+        csv_path, json_path = results.write_result(result, task.out_dir, before_commit=interrupt.check)
+    except Interrupted as exc:
+        if result is not None:                      # stepping had finished: all rows, as partial
+            exc = results.interrupted_after_stepping(result)
+        results.keep_partial(exc, task.out_dir)
+        raise _portable(exc, task) from None
     return RunOutcome(task.scenario.name, task.controller, task.coupling, tuple(result.names), result.data,
                       result.parameters, csv_path, json_path, result.wall_time)
+
+
+def _portable(exc: Interrupted, task: RunTask) -> Interrupted:
+    """The ``Interrupted`` a worker hands back: its message, and ``kept`` = (partial CSV, rows,
+    rows planned) if the run kept partial results, else None (not the rows themselves)."""
+    from ..cosim import results
+    err = Interrupted(str(exc), time=exc.time)
+    partial = getattr(exc, "partial", None)
+    err.kept = None                                  # type: ignore[attr-defined]
+    if partial is not None and partial.partial is not None:
+        csv_path = results.result_paths(task.out_dir, task.scenario.name, task.controller, True)[0]
+        if csv_path.is_file():
+            err.kept = (str(csv_path), partial.partial["rows"], partial.partial["rows_planned"])  # type: ignore
+    return err
 
 
 def check_output_dir(out: Path) -> None:
@@ -123,41 +155,118 @@ def _context() -> Any:
 
 def run_study(pool: ProcessPoolExecutor, progress: "mp.Queue[Tuple[int, int, int]]",
               tasks: Sequence[RunTask], show_progress: bool) -> List[RunOutcome]:
-    """Run the tasks on the pool's workers, with one combined progress line."""
+    """Run the tasks on the pool's workers, with one combined progress line.
+
+    Interrupted (``runner.common.interrupt``; or a worker reports one): the runs not started are
+    cancelled, the running ones are told to stop (SIGINT) and keep their rows, and an
+    ``Interrupted`` says which runs finished and where the partial results are.
+    """
     done = [0] * len(tasks)
     total = [t.scenario.steps + 1 for t in tasks]
     outcomes: List[RunOutcome] = []
-    shown = ""
+    line = Line(show_progress)
     futures = {pool.submit(_run, t): t for t in tasks}
     pending = set(futures)
+    interrupt.event("runs started")
     while pending:
+        if interrupt.pending():
+            line.clear()
+            raise _stop_runs(pool, progress, tasks, outcomes, pending, [])
         finished_now = [f for f in pending if f.done()]
         for f in finished_now:
             pending.discard(f)
             task = futures[f]
             try:
                 outcome = f.result()
+            except Interrupted as exc:               # the terminal's Ctrl-C reached a worker first
+                line.clear()
+                raise _stop_runs(pool, progress, tasks, outcomes, pending, [exc]) from None
             except RunnerError:
                 for other in pending:
                     other.cancel()
+                line.clear()
                 raise
             done[task.index] = total[task.index]
             outcomes.append(outcome)
-        try:
-            while True:
-                i, d, n = progress.get(timeout=0.05 if pending else 0.0)
-                done[i] = max(done[i], d)
-        except queue.Empty:
-            pass
-        line = _progress_line(done, total, len(outcomes), len(tasks))
-        if show_progress and line != shown:
-            sys.stderr.write(f"\r{line}")
-            sys.stderr.flush()
-            shown = line
-    if show_progress:
-        sys.stderr.write("\n")
+        _drain(progress, done, 0.05 if pending else 0.0)
+        line.show(_progress_line(done, total, len(outcomes), len(tasks)))
+    line.close()
     order = {(t.scenario.name, t.controller, t.coupling): t.index for t in tasks}
     return sorted(outcomes, key=lambda o: order[(o.scenario, o.controller, o.coupling)])
+
+
+class Line:
+    """The study's progress line on stderr (only if ``show``), redrawn in place."""
+
+    def __init__(self, show: bool) -> None:
+        self.show_it = show
+        self.shown = ""
+
+    def show(self, text: str) -> None:
+        if self.show_it and text != self.shown:
+            sys.stderr.write(f"\r{text}")
+            sys.stderr.flush()
+            self.shown = text
+
+    def close(self) -> None:
+        """End the line."""
+        if self.show_it:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+            self.show_it = False
+
+    def clear(self) -> None:
+        """Erase the line (an interrupted study ends with its one-line message alone)."""
+        if self.show_it and self.shown:
+            sys.stderr.write("\r" + " " * len(self.shown) + "\r")
+            sys.stderr.flush()
+        self.show_it = False
+
+
+def _drain(progress: "mp.Queue[Tuple[int, int, int]]", done: List[int], timeout: float) -> None:
+    """Take the workers' progress reports off the queue (waiting up to ``timeout`` for the first)."""
+    try:
+        while True:
+            i, d, _ = progress.get(timeout=timeout)
+            done[i] = max(done[i], d)
+            timeout = 0.0
+    except queue.Empty:
+        pass
+
+
+def _stop_runs(pool: ProcessPoolExecutor, progress: "mp.Queue[Tuple[int, int, int]]",
+               tasks: Sequence[RunTask], outcomes: List[RunOutcome], pending: set,
+               stopped: List[Interrupted]) -> Interrupted:
+    """After an interrupt: cancel what has not started, forward SIGINT to the workers, wait for
+    the running runs to keep their rows; the ``Interrupted`` that sums it up."""
+    for f in pending:
+        f.cancel()
+    for pid in list(getattr(pool, "_processes", None) or {}):
+        try:
+            os.kill(pid, signal.SIGINT)
+        except (ProcessLookupError, PermissionError):
+            pass
+    failed = 0
+    running = [f for f in pending if not f.cancelled()]
+    while running:
+        _drain(progress, [0] * len(tasks), 0.05)
+        for f in [f for f in running if f.done()]:
+            running.remove(f)
+            try:
+                outcomes.append(f.result())
+            except Interrupted as exc:
+                stopped.append(exc)
+            except Exception:                        # noqa: BLE001 - counted, the study is over
+                failed += 1
+    kept = [k for k in (getattr(e, "kept", None) for e in stopped) if k is not None]
+    parts = [f"interrupted after {len(outcomes)} of {len(tasks)} runs"]
+    if kept:
+        parts.append("partial results " + ", ".join(f"({rows} of {planned} rows) in {path}"
+                                                    for path, rows, planned in sorted(kept)))
+    if failed:
+        parts.append(f"{failed} run{'s' if failed > 1 else ''} failed meanwhile")
+    parts.append("no metrics, figures or report written")
+    return Interrupted("; ".join(parts))
 
 
 def _plot(args: Tuple[Dict[str, Dict[str, np.ndarray]], Path, str, float, Dict[str, Dict[str, float]]]
@@ -168,12 +277,60 @@ def _plot(args: Tuple[Dict[str, Dict[str, np.ndarray]], Path, str, float, Dict[s
     return plots.plot_scenario(runs, figure_dir, name, limit, normalized)
 
 
+def _not_analyzed(out: Path) -> str:
+    """The message of an interrupt once every run has finished, before the study's files are in place."""
+    return (f"interrupted after all runs had finished (their files are in {out}); "
+            "no metrics, figures or report written")
+
+
 def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenario],
-            outcomes: Sequence[RunOutcome], notes: Sequence[str] = ()) -> Tuple[Path, Path, Path, Dict[str, Any]]:
+            outcomes: Sequence[RunOutcome], notes: Sequence[str] = (),
+            staging: Optional[Path] = None) -> Tuple[Path, Path, Path, Dict[str, Any]]:
     """Metrics files, figures (one worker task per scenario) and report.md of the finished
-    runs; returns their paths and the per-scenario results (for printing)."""
+    runs; returns their paths and the per-scenario results (for printing).
+
+    All of them are renamed into place together at the end (``runner.common.files.write_group``,
+    after ``runner.common.interrupt.commit``); the workers draw the figures into ``staging``
+    (default: a hidden directory in ``out``), from where they are moved to ``out/figures``.
+    An interrupt before that leaves none of them (and removes ``staging``'s content).
+    """
     from . import metrics, report
 
+    staging = staging or out / f".figures.{os.getpid()}.tmp"
+    by_scenario, params, coupled = _columns_by_scenario(scenarios, outcomes)
+    analyzed = {}
+    for name, runs in by_scenario.items():
+        interrupt.check(_not_analyzed(out))
+        analyzed[name] = report.analyze_scenario(scenarios[name], runs, None, params[name], command_lag=0)
+    for name, runs in coupled.items():
+        analyzed[name].coupling = runs
+    figures = {name: pool.submit(_plot, (runs, staging, name, scenarios[name].torque_limit,
+                                         analyzed[name].normalized))
+               for name, runs in by_scenario.items()}
+    per_scenario = {n: a.metrics for n, a in analyzed.items()}
+    normalized = {n: a.normalized for n, a in analyzed.items()}
+    with write_group(before_commit=lambda: interrupt.commit(_not_analyzed(out))) as group:
+        csv_path, json_path = metrics.write_metrics_files(
+            out, per_scenario, normalized,
+            {"runs": [str(o.csv_path) for o in outcomes if not o.coupling],
+             "floor": {n: a.floor_ise for n, a in analyzed.items()},
+             "coupling": {n: {f"{c}/{k}": m for (c, k), m in a.coupling.items()} for n, a in analyzed.items()}})
+        for name, future in figures.items():
+            staged = future.result()
+            analyzed[name].figures = {stem: out / "figures" / path.name for stem, path in staged.items()}
+            for stem, path in staged.items():
+                group.move(path, analyzed[name].figures[stem])
+        report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
+                                          notes=notes)
+    return csv_path, json_path, report_path, analyzed
+
+
+def _columns_by_scenario(scenarios: Mapping[str, Scenario], outcomes: Sequence[RunOutcome]) -> Tuple[
+        Dict[str, Dict[str, Dict[str, np.ndarray]]], Dict[str, Dict[str, Dict[str, Any]]],
+        Dict[str, Dict[Tuple[str, str], Dict[str, float]]]]:
+    """The study's runs by scenario and controller (columns, controller parameters) and the
+    coupling runs' metrics by scenario and (controller, coupling)."""
+    from . import metrics
     by_scenario: Dict[str, Dict[str, Dict[str, np.ndarray]]] = {}
     params: Dict[str, Dict[str, Dict[str, Any]]] = {}
     coupled: Dict[str, Dict[Tuple[str, str], Dict[str, float]]] = {}
@@ -186,39 +343,13 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
             continue
         by_scenario.setdefault(o.scenario, {})[o.controller] = cols
         params.setdefault(o.scenario, {})[o.controller] = o.parameters.get("controller", {})
-    analyzed = {name: report.analyze_scenario(scenarios[name], runs, None, params[name], command_lag=0)
-                for name, runs in by_scenario.items()}
-    for name, runs in coupled.items():
-        analyzed[name].coupling = runs
-    figures = {name: pool.submit(_plot, (runs, out / "figures", name, scenarios[name].torque_limit,
-                                         analyzed[name].normalized))
-               for name, runs in by_scenario.items()}
-    per_scenario = {n: a.metrics for n, a in analyzed.items()}
-    normalized = {n: a.normalized for n, a in analyzed.items()}
-    csv_path, json_path = metrics.write_metrics_files(
-        out, per_scenario, normalized,
-        {"runs": [str(o.csv_path) for o in outcomes if not o.coupling],
-         "floor": {n: a.floor_ise for n, a in analyzed.items()},
-         "coupling": {n: {f"{c}/{k}": m for (c, k), m in a.coupling.items()} for n, a in analyzed.items()}})
-    for name, future in figures.items():
-        analyzed[name].figures = future.result()
-    report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
-                                      notes=notes)
-    return csv_path, json_path, report_path, analyzed
+    return by_scenario, params, coupled
 
 
-def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str],
-            overrides: Mapping[str, Mapping[str, Mapping[str, Any]]], jobs: int,
-            show_progress: bool, fmu_dir: Optional[Path] = None,
-            stop_time: Optional[float] = None, couplings: bool = True) -> Dict[str, Any]:
-    """The whole study; ``overrides[controller] = {"controller": {...}, "plant": {...}}``.
-
-    With ``couplings`` it also runs every controller under the ``COUPLINGS`` (results under
-    ``<out>/coupling/<algorithm>[-uncompensated]/``) for the report's master-coupling table.
-    """
-    from .report import format_normalized_table
-
-    check_output_dir(out)
+def study_tasks(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str],
+                overrides: Mapping[str, Mapping[str, Mapping[str, Any]]], fmu_dir: Optional[Path],
+                stop_time: Optional[float], couplings: bool) -> Tuple[Dict[str, Scenario], List[RunTask]]:
+    """The study's scenarios (shortened to ``stop_time``) and its runs, in report order."""
     scenarios: Dict[str, Scenario] = {}
     tasks: List[RunTask] = []
     for spec in scenario_specs:
@@ -236,16 +367,50 @@ def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str]
                 tasks.append(RunTask(len(tasks), sc, controller,
                                      cparams if compensated else dict(cparams, delay_steps=0), pparams,
                                      out / COUPLING_DIR / label, fmu_dir, algorithm, label))
+    return scenarios, tasks
+
+
+def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str],
+            overrides: Mapping[str, Mapping[str, Mapping[str, Any]]], jobs: int,
+            show_progress: bool, fmu_dir: Optional[Path] = None,
+            stop_time: Optional[float] = None, couplings: bool = True) -> Dict[str, Any]:
+    """The whole study; ``overrides[controller] = {"controller": {...}, "plant": {...}}``.
+
+    With ``couplings`` it also runs every controller under the ``COUPLINGS`` (results under
+    ``<out>/coupling/<algorithm>[-uncompensated]/``) for the report's master-coupling table.
+    Interrupted (``runner.common.interrupt``): the runs that finished keep their files, the
+    running ones their rows as ``.partial`` files, the metrics, figures and report are not
+    written, and no directory the study created is left empty (``Interrupted`` says what is kept).
+    """
+    from .report import format_normalized_table
+
+    check_output_dir(out)
+    scenarios, tasks = study_tasks(out, scenario_specs, controllers, overrides, fmu_dir, stop_time, couplings)
     t0 = time.perf_counter()
     jobs = max(1, min(jobs, len(tasks)))
     ctx = _context()
     progress: "mp.Queue[Tuple[int, int, int]]" = ctx.Queue()
     notes = [f"Shortened runs: every scenario stopped at {stop_time:g} s."] if stop_time is not None else []
-    with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
-                             initargs=(progress,)) as pool:
-        outcomes = run_study(pool, progress, tasks, show_progress)
-        runs_time = time.perf_counter() - t0
-        csv_path, json_path, report_path, analyzed = analyze(pool, out, scenarios, outcomes, notes)
+    dirs = NewDirs(out)
+    staging = out / f".figures.{os.getpid()}.tmp"
+    try:
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
+                                 initargs=(progress,)) as pool:
+            try:
+                outcomes = run_study(pool, progress, tasks, show_progress)
+                runs_time = time.perf_counter() - t0
+                interrupt.event("analyzing")
+                interrupt.check(_not_analyzed(out))
+                csv_path, json_path, report_path, analyzed = analyze(pool, out, scenarios, outcomes, notes,
+                                                                     staging)
+            except KeyboardInterrupt:                # a second Ctrl-C: do not wait for the workers
+                _kill_workers(pool)
+                raise
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)   # the workers are done: nothing writes there now
+        dirs.prune()
+        raise
+    shutil.rmtree(staging, ignore_errors=True)
     for name, a in analyzed.items():
         print(format_normalized_table(a.normalized, title=f"{name}: normalized indicators (J_i / sum J)"))
         print()
@@ -255,3 +420,12 @@ def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str]
     for path in (csv_path, json_path, report_path):
         print(f"  {path}")
     return {"outcomes": outcomes, "analyzed": analyzed, "report": report_path}
+
+
+def _kill_workers(pool: ProcessPoolExecutor) -> None:
+    """SIGKILL every worker of ``pool`` (after a second Ctrl-C: a run may hang)."""
+    for pid in list(getattr(pool, "_processes", None) or {}):
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
