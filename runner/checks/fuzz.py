@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
+from ..common import interrupt
 from ..common.tables import text_table
 
 FMU_NAMES = ("AuvPlant", "TransverseFuzzyController", "QuatTransverseController", "ObserverAuxController",
@@ -804,111 +805,172 @@ def _child_command(fmu: Path, other: Path, seed: int, start: int, stop: int, rep
 def _child_env() -> Dict[str, str]:
     """The environment of a child: this process's, with the repository importable and Python's
     fault handler on (a crashing child prints the Python stack it died in to its stderr, which
-    the report keeps)."""
+    the report keeps); without the interrupt test hook's variables (the parent's events only)."""
     root = str(Path(__file__).resolve().parents[2])       # the directory that holds runner/
     path = os.environ.get("PYTHONPATH", "")
-    return dict(os.environ, PYTHONPATH=os.pathsep.join([root] + ([path] if path else [])),
-                PYTHONFAULTHANDLER="1")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([root] + ([path] if path else [])),
+               PYTHONFAULTHANDLER="1")
+    for name in (interrupt.EVENTS_ENV, interrupt.HOLD_ENV):
+        env.pop(name, None)
+    return env
+
+
+@dataclass
+class _Child:
+    """A running child process: its batch, the report file it appends to, when it last reported."""
+
+    task: _Task
+    proc: subprocess.Popen
+    report: Path
+    last: float
+    seen: int = 0
+
+
+class _Campaign:
+    """``run_fuzz``'s state: the queue of batches, the running children, the reports per FMU."""
+
+    def __init__(self, fmu_dir: Path, models: Sequence[str], cases: int, seed: int, jobs: int, batch: int,
+                 case_timeout: float, progress: Optional[Callable[[str], None]]) -> None:
+        from ..common.errors import UsageError
+        self.paths = {m: fmu_dir / f"{m}.fmu" for m in models}
+        for p in self.paths.values():
+            if not p.is_file():
+                raise UsageError(f"FMU not found: {p} (build it with `python -m runner build`)")
+        self.others = {}
+        for m in models:
+            cand = [n for n in FMU_NAMES if n != m and (fmu_dir / f"{n}.fmu").is_file()]
+            if not cand:
+                raise UsageError(f"fuzzing {m} needs another FMU in {fmu_dir} for foreign states")
+            self.others[m] = fmu_dir / f"{cand[0]}.fmu"
+        self.models, self.cases, self.seed = tuple(models), cases, seed
+        self.jobs, self.case_timeout, self.progress = jobs, case_timeout, progress
+        self.reports = {m: FmuReport(m) for m in models}
+        self.queue = [_Task(m, a, min(a + batch, cases)) for m in models for a in range(0, cases, batch)]
+        self.started: Dict[str, Optional[float]] = {m: None for m in models}
+        self.finished = {m: 0.0 for m in models}
+        self.running: List[_Child] = []
+        self.serial = 0
+        self.announced: set = set()
+        self.work: Optional[Path] = None
+
+    def run(self) -> List[FmuReport]:
+        """Every batch, ``jobs`` children at a time; the reports in the order of ``models``.
+
+        Interrupted (``runner.common.interrupt``): the children are killed, the temporary
+        directory removed, and ``Interrupted`` carries the reports of the cases finished so far
+        (``reports``, ``cases_done``)."""
+        self.work = Path(tempfile.mkdtemp(prefix="auvtf_fuzz_reports_"))
+        try:
+            interrupt.event("fuzzing")
+            while self.queue or self.running:
+                if interrupt.pending():
+                    raise self._interrupted()
+                while self.queue and len(self.running) < self.jobs:
+                    self._start(self.queue.pop(0))
+                time.sleep(0.05)
+                self.running = [c for c in self.running if not self._poll(c)]
+        finally:
+            for c in self.running:
+                c.proc.kill()
+                c.proc.wait()
+            shutil.rmtree(self.work, ignore_errors=True)
+        for m in self.models:
+            if self.started[m] is not None:
+                self.reports[m].wall_seconds = self.finished[m] - self.started[m]
+        return [self.reports[m] for m in self.models]
+
+    def _interrupted(self) -> "Interrupted":
+        from ..common.errors import Interrupted
+        done = sum(r.counts["cases"] for r in self.reports.values())
+        anomalies = sum(r.anomalies for r in self.reports.values())
+        exc = Interrupted(f"interrupted after {done} of {self.cases * len(self.models)} cases "
+                          f"({anomalies} anomalies so far)")
+        exc.reports = [self.reports[m] for m in self.models]     # type: ignore[attr-defined]
+        exc.cases_done = done                                     # type: ignore[attr-defined]
+        return exc
+
+    def _start(self, task: _Task) -> None:
+        """A child for ``task``, in a process group of its own (a Ctrl-C in the terminal reaches
+        only this process, which then stops the children)."""
+        assert self.work is not None
+        self.serial += 1
+        report = self.work / f"{task.model}.{self.serial}.jsonl"
+        report.touch()
+        with open(self.work / f"{task.model}.{self.serial}.stderr", "wb") as err:
+            proc = subprocess.Popen(_child_command(self.paths[task.model], self.others[task.model], self.seed,
+                                                   task.start, task.stop, report),
+                                    env=_child_env(), stdout=subprocess.DEVNULL, stderr=err, process_group=0)
+        if self.started[task.model] is None:
+            self.started[task.model] = time.perf_counter()
+        self.running.append(_Child(task, proc, report, time.perf_counter()))
+        interrupt.event(f"started {task.model} {task.start}..{task.stop}")
+
+    def _poll(self, c: _Child) -> bool:
+        """Take in what a child reported; True once it has ended (or was killed as hung)."""
+        lines = c.report.read_text(encoding="utf-8").splitlines()
+        now = time.perf_counter()
+        if len(lines) > c.seen:
+            c.last, c.seen = now, len(lines)
+        code = c.proc.poll()
+        if code is None and now - c.last < self.case_timeout:
+            return False
+        if code is None:
+            c.proc.kill()
+            c.proc.wait()
+        if interrupt.pending():        # stopped by the interrupt (or the terminal's): not a finding
+            self.running.remove(c)
+            raise self._interrupted()
+        self._ended(c.task, code, [json.loads(x) for x in lines],
+                    c.report.with_suffix(".stderr").read_text("utf-8", "replace"))
+        return True
+
+    def _ended(self, task: _Task, code: Optional[int], done: List[Dict[str, Any]], stderr: str) -> None:
+        """Count a child that ended: its cases, a crash or hang on the first case it did not report
+        (re-run alone, then the rest of the batch), a crash at exit."""
+        rep = self.reports[task.model]
+        if task.isolate is None:
+            for d in done:
+                _merge(rep, d)
+        next_case = task.start + len(done)
+        if task.isolate is not None:
+            # Reproduced if the case itself did not finish again (a crash at exit is not).
+            rep.crashes[task.isolate]["reproducible"] = next_case < task.stop
+        elif next_case == task.stop and code != 0:
+            # Every case of the batch finished and was reported: the child died at exit.
+            rep.counts["exit_crashes"] += 1
+            rep.crashes.append({"case": None, "after_case": task.stop - 1, "kind": "exit crash",
+                                "exit": code, "stderr": stderr[-2000:], "reproducible": None})
+            self._say(f"{task.model}: the child died at exit (exit {code}) after cases "
+                      f"{task.start}..{task.stop - 1} had all finished")
+        elif next_case < task.stop:
+            kind = "hang" if code is None else "crash"
+            rep.counts["host_crashes" if kind == "crash" else "hangs"] += 1
+            rep.counts["cases"] += 1
+            rep.crashes.append({"case": next_case, "kind": kind, "exit": code,
+                                "stderr": stderr[-2000:], "reproducible": None})
+            self._say(f"{task.model}: case {next_case}: host {kind} (exit {code}); re-running it alone")
+            self.queue.insert(0, _Task(task.model, next_case, next_case + 1, len(rep.crashes) - 1))
+            if next_case + 1 < task.stop:
+                self.queue.append(_Task(task.model, next_case + 1, task.stop))
+        self.finished[task.model] = time.perf_counter()
+        if rep.counts["cases"] >= self.cases and task.model not in self.announced:
+            self.announced.add(task.model)
+            self._say(f"{task.model}: {rep.counts['cases']} cases, {rep.anomalies} anomalies, "
+                      f"{self.finished[task.model] - (self.started[task.model] or 0.0):.1f} s")
+
+    def _say(self, line: str) -> None:
+        if self.progress:
+            self.progress(line)
 
 
 def run_fuzz(fmu_dir: Path, models: Sequence[str], cases: int, seed: int, jobs: int = 0, batch: int = 200,
              case_timeout: float = 60.0, progress: Optional[Callable[[str], None]] = None) -> List[FmuReport]:
-    """Fuzz each FMU of ``models`` with ``cases`` cases; child processes, ``jobs`` at a time."""
+    """Fuzz each FMU of ``models`` with ``cases`` cases; child processes, ``jobs`` at a time.
+
+    Raises ``Interrupted`` (with the reports so far) when interrupted (``runner.common.interrupt``).
+    """
     jobs = jobs or max(1, os.cpu_count() or 1)
-    paths = {m: fmu_dir / f"{m}.fmu" for m in models}
-    for m, p in paths.items():
-        if not p.is_file():
-            from ..common.errors import UsageError
-            raise UsageError(f"FMU not found: {p} (build it with `python -m runner build`)")
-    others = {}
-    for m in models:
-        cand = [n for n in FMU_NAMES if n != m and (fmu_dir / f"{n}.fmu").is_file()]
-        if not cand:
-            from ..common.errors import UsageError
-            raise UsageError(f"fuzzing {m} needs another FMU in {fmu_dir} for foreign states")
-        others[m] = fmu_dir / f"{cand[0]}.fmu"
-    reports = {m: FmuReport(m) for m in models}
-    queue: List[_Task] = [_Task(m, a, min(a + batch, cases)) for m in models for a in range(0, cases, batch)]
-    started = {m: None for m in models}  # type: Dict[str, Optional[float]]
-    finished = {m: 0.0 for m in models}
-    work = Path(tempfile.mkdtemp(prefix="auvtf_fuzz_reports_"))
-    running: List[Tuple[_Task, subprocess.Popen, Path, float, int]] = []
-    serial = 0
-    announced: set = set()
-    try:
-        while queue or running:
-            while queue and len(running) < jobs:
-                task = queue.pop(0)
-                serial += 1
-                report = work / f"{task.model}.{serial}.jsonl"
-                report.touch()
-                with open(work / f"{task.model}.{serial}.stderr", "wb") as err:
-                    proc = subprocess.Popen(_child_command(paths[task.model], others[task.model], seed,
-                                                           task.start, task.stop, report),
-                                            env=_child_env(), stdout=subprocess.DEVNULL, stderr=err)
-                if started[task.model] is None:
-                    started[task.model] = time.perf_counter()
-                running.append((task, proc, report, time.perf_counter(), 0))
-            time.sleep(0.05)
-            still = []
-            for task, proc, report, last, seen in running:
-                lines = report.read_text(encoding="utf-8").splitlines()
-                now = time.perf_counter()
-                if len(lines) > seen:
-                    last, seen = now, len(lines)
-                code = proc.poll()
-                if code is None and now - last < case_timeout:
-                    still.append((task, proc, report, last, seen))
-                    continue
-                if code is None:
-                    proc.kill()
-                    proc.wait()
-                stderr = report.with_suffix(".stderr").read_text("utf-8", "replace")
-                rep = reports[task.model]
-                done = [json.loads(x) for x in lines]
-                if task.isolate is None:
-                    for d in done:
-                        _merge(rep, d)
-                next_case = task.start + len(done)
-                if task.isolate is not None:
-                    # Reproduced if the case itself did not finish again (a crash at exit is not).
-                    rep.crashes[task.isolate]["reproducible"] = next_case < task.stop
-                elif code == 0 and next_case == task.stop:
-                    pass
-                elif next_case == task.stop:
-                    # Every case of the batch finished and was reported: the child died at exit.
-                    rep.counts["exit_crashes"] += 1
-                    rep.crashes.append({"case": None, "after_case": task.stop - 1, "kind": "exit crash",
-                                        "exit": code, "stderr": stderr[-2000:], "reproducible": None})
-                    if progress:
-                        progress(f"{task.model}: the child died at exit (exit {code}) after cases "
-                                 f"{task.start}..{task.stop - 1} had all finished")
-                else:
-                    kind = "hang" if code is None else "crash"
-                    rep.counts["host_crashes" if kind == "crash" else "hangs"] += 1
-                    rep.counts["cases"] += 1
-                    rep.crashes.append({"case": next_case, "kind": kind, "exit": code,
-                                        "stderr": stderr[-2000:], "reproducible": None})
-                    if progress:
-                        progress(f"{task.model}: case {next_case}: host {kind} (exit {code}); "
-                                 "re-running it alone")
-                    queue.insert(0, _Task(task.model, next_case, next_case + 1, len(rep.crashes) - 1))
-                    if next_case + 1 < task.stop:
-                        queue.append(_Task(task.model, next_case + 1, task.stop))
-                finished[task.model] = time.perf_counter()
-                if progress and rep.counts["cases"] >= cases and task.model not in announced:
-                    announced.add(task.model)
-                    progress(f"{task.model}: {rep.counts['cases']} cases, {rep.anomalies} anomalies, "
-                             f"{finished[task.model] - (started[task.model] or 0.0):.1f} s")
-            running = still
-    finally:
-        for _, proc, _, _, _ in running:
-            proc.kill()
-        shutil.rmtree(work, ignore_errors=True)
-    for m in models:
-        if started[m] is not None:
-            reports[m].wall_seconds = finished[m] - started[m]
-    return [reports[m] for m in models]
+    return _Campaign(fmu_dir, models, cases, seed, jobs, batch, case_timeout, progress).run()
 
 
 def _merge(rep: FmuReport, case: Mapping[str, Any]) -> None:
@@ -972,26 +1034,64 @@ def setup_parser(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", default=None, metavar="FILE", help="also write the report as JSON")
 
 
+def partial_json_path(path: Path) -> Path:
+    """Where an interrupted campaign keeps its report: ``x.json`` -> ``x.partial.json``."""
+    return path.with_name(f"{path.stem}.partial{path.suffix}" if path.suffix else f"{path.name}.partial")
+
+
 def command(args: argparse.Namespace) -> int:
-    """``fuzz``: exit status 0 if no anomaly was found, 1 otherwise (2 for bad arguments)."""
-    from ..common.errors import UsageError
+    """``fuzz``: exit status 0 if no anomaly was found, 1 otherwise (2 for bad arguments, 130
+    interrupted: the cases finished so far are kept in ``--json``'s ``.partial.json``)."""
+    from ..common.errors import Interrupted, UsageError
+    from ..common.files import write_files
     if args.cases < 1 or args.batch < 1 or args.jobs < 0 or not args.case_timeout > 0:
         raise UsageError("fuzz: --cases and --batch must be >= 1, --jobs >= 0, --case-timeout > 0")
     from ..cosim.fmus import build_fmus, build_log, default_fmu_dir
+    stopped = "interrupted before the first case; nothing written"
     fmu_dir = Path(args.fmu_dir) if args.fmu_dir else default_fmu_dir()
     if not args.no_build:
-        build_fmus(fmu_dir, log=build_log)
+        build_fmus(fmu_dir, log=lambda line: (build_log(line), interrupt.check(stopped)))
+    interrupt.check(stopped)
     models = tuple(dict.fromkeys(args.fmu)) if args.fmu else FMU_NAMES
     t0 = time.perf_counter()
-    reports = run_fuzz(fmu_dir, models, args.cases, args.seed, args.jobs, args.batch, args.case_timeout,
-                       progress=lambda line: print(line, file=sys.stderr, flush=True))
+    try:
+        reports = run_fuzz(fmu_dir, models, args.cases, args.seed, args.jobs, args.batch, args.case_timeout,
+                           progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except Interrupted as exc:
+        _keep_partial_report(exc, args)
+        raise
     lines = format_reports(reports, args.seed)
     lines.append(f"  wall time {time.perf_counter() - t0:.1f} s ({args.cases} cases per FMU, "
                  f"{args.jobs or os.cpu_count()} jobs)")
-    print("\n".join(lines))
     if args.json:
-        Path(args.json).write_text(json.dumps(report_json(reports, args.seed, args.cases), indent=2) + "\n")
+        text = json.dumps(report_json(reports, args.seed, args.cases), indent=2) + "\n"
+        write_files({Path(args.json): lambda f: f.write(text)}, before_commit=interrupt.commit)
+    else:
+        interrupt.commit()
+    print("\n".join(lines))
     return 0 if all(r.anomalies == 0 for r in reports) else 1
+
+
+def _keep_partial_report(exc: BaseException, args: argparse.Namespace) -> None:
+    """With --json FILE: the report of the cases finished before the interrupt, as
+    FILE's ``.partial.json`` (named in the message); the final FILE is not touched."""
+    from ..common.files import write_files
+    reports = getattr(exc, "reports", None)
+    if not args.json or reports is None or not exc.args:
+        note = "; nothing written"
+    else:
+        path = partial_json_path(Path(args.json))
+        doc = dict(report_json(reports, args.seed, args.cases), interrupted=True,
+                   cases_done=getattr(exc, "cases_done", None))
+        text = json.dumps(doc, indent=2) + "\n"
+        try:
+            with interrupt.shielded():
+                write_files({path: lambda f: f.write(text)})
+        except OSError as err:
+            note = f"; the partial report could not be written: {err.strerror or err}"
+        else:
+            note = f"; partial report in {path}"
+    exc.args = (f"{exc.args[0]}{note}",) + tuple(exc.args[1:])
 
 
 if __name__ == "__main__":
