@@ -17,7 +17,15 @@ decimates the result and writes, into ``<out>/<scenario>/<controller>/``:
 (``runner.results.write_files``): an interrupted regeneration leaves the previous set. Each new
 reference is then checked with ``validate`` against the full run it came from. Usage::
 
-    python tests/reference/regenerate.py [--out DIR] [--scenario S ...] [--controller C ...]
+    python tests/reference/regenerate.py [--out DIR] [--scenario S ...] [--controller C ...] [--force]
+
+References come from a committed tree: the script refuses to run while the working tree differs
+from the commit it records (``tree_state``): a tracked file modified, staged, deleted or renamed,
+or an untracked file (not ignored by .gitignore) anywhere inside a directory that holds tracked
+files (a new module in ``fmu_src/auvtf`` changes the FMUs). Untracked files inside untracked
+top-level directories (a scratch directory of one's own) do not count, untracked files at the
+top level do. ``--force`` runs anyway; the provenance's ``source`` is then
+``"<commit>-dirty"`` instead of ``"<commit>"`` (the full 40-digit hash of HEAD).
 """
 
 from __future__ import annotations
@@ -113,14 +121,54 @@ def render_opt(start: float, stop: float, step: float, interval: float) -> str:
     return "".join(f"{k},{v!r}\n" for k, v in items)
 
 
-def source_version() -> str:
-    """``git describe --always --dirty`` of the repository, or "unknown"."""
+def _git(root: Path, *args: str) -> str:
+    """The output of ``git -C root args``; RuntimeError naming the command if it fails."""
     try:
-        proc = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=12"], cwd=ROOT,
-                              capture_output=True, text=True, timeout=30)
-    except (OSError, subprocess.SubprocessError):
+        proc = subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.SubprocessError) as exc:
+        raise RuntimeError(f"git {' '.join(args)}: {exc}") from None
+    if proc.returncode != 0:
+        raise RuntimeError(f"git {' '.join(args)}: {proc.stderr.strip() or f'exit status {proc.returncode}'}")
+    return proc.stdout
+
+
+def tree_state(root: Path = ROOT) -> Tuple[str, List[str]]:
+    """(commit of HEAD, the paths that make the working tree differ from it) (module docstring:
+    tracked changes anywhere; untracked, not ignored files at the top level and inside the
+    top-level directories that hold tracked files)."""
+    commit = _git(root, "rev-parse", "HEAD").strip()
+    tracked_tops = {p.split("/")[0] for p in _git(root, "ls-files", "-z").split("\0") if "/" in p}
+    entries = iter(_git(root, "status", "--porcelain=v1", "-z", "--untracked-files=all").split("\0"))
+    changes = []
+    for entry in entries:
+        if not entry:
+            continue
+        status, path = entry[:2], entry[3:]
+        if "R" in status or "C" in status:
+            next(entries, None)                     # -z: the rename's or copy's source path follows
+        if status == "??" and "/" in path and path.split("/")[0] not in tracked_tops:
+            continue                                # inside an untracked top-level directory
+        changes.append(path)
+    return commit, changes
+
+
+def source_version(root: Path = ROOT, force: bool = False) -> str:
+    """``<commit>`` of a clean tree, ``<commit>-dirty`` with ``force``; otherwise SystemExit."""
+    try:
+        commit, changes = tree_state(root)
+    except RuntimeError as exc:
+        if not force:
+            raise SystemExit(f"regenerate: cannot tell the commit of {root} ({exc}); pass --force to "
+                             "regenerate anyway (recorded as source \"unknown\")") from None
         return "unknown"
-    return proc.stdout.strip() if proc.returncode == 0 and proc.stdout.strip() else "unknown"
+    if not changes:
+        return commit
+    if not force:
+        shown = ", ".join(changes[:5]) + (f" and {len(changes) - 5} more" if len(changes) > 5 else "")
+        raise SystemExit(f"regenerate: the working tree differs from {commit[:12]} ({shown}); commit first, "
+                         "so that the references record the commit they come from, or pass --force "
+                         "(recorded as <commit>-dirty)")
+    return f"{commit}-dirty"
 
 
 def make_reference(run_dir: Path, out: Path, scenario: str, controller: str, source: str) -> Reference:
@@ -174,7 +222,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="scenario to regenerate (repeatable; default: scenario1 and scenario2, the paper's)")
     parser.add_argument("--controller", action="append", default=None, choices=list(CONTROLLERS),
                         help="controller to regenerate (repeatable; default: all)")
+    parser.add_argument("--force", action="store_true",
+                        help="run on a working tree that differs from HEAD (source recorded as <commit>-dirty)")
     args = parser.parse_args(argv)
+    source = source_version(ROOT, args.force)         # before anything runs: refuse a dirty tree
     pairs = [(s, c) for s in (args.scenario or PAPER_SCENARIOS)
              for c in (args.controller or list(CONTROLLERS))]
 
@@ -189,7 +240,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         with ThreadPoolExecutor(max_workers=max(1, min(len(pairs), os.cpu_count() or 1))) as pool:
             for pair, proc in zip(pairs, pool.map(run, pairs)):
                 _check(proc, f"python -m runner run {pair[0]} --controller {pair[1]}")
-        source = source_version()
         refs = [make_reference(run_dir, args.out, s, c, source) for s, c in pairs]
         files: Dict[Path, Callable[[IO[str]], Any]] = {}
         for ref in refs:
