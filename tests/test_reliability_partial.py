@@ -8,10 +8,10 @@ from __future__ import annotations
 import json
 import os
 import re
+import select
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -114,11 +114,16 @@ def test_ctrl_c_keeps_a_partial_file_and_exits_130(tmp_path):
                              "--progress"], cwd=tmp_path, env=_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE)
     seen = b""
-    deadline = time.monotonic() + 120
-    while b"% " not in seen and time.monotonic() < deadline:      # the run is stepping (2000 rows done)
-        seen += os.read(proc.stderr.fileno(), 256)
+    while b"% " not in seen:              # wait for the event: the run is stepping (2000 rows done)
+        # select's 600 s only keeps a hung run from hanging the suite; it decides nothing.
+        ready, _, _ = select.select([proc.stderr], [], [], 600.0)
+        chunk = os.read(proc.stderr.fileno(), 256) if ready else b""
+        if not chunk:                                             # the run ended, or hung, first
+            proc.kill()
+            pytest.fail(f"no progress line before the run ended or hung: {(seen + proc.communicate()[1]).decode()}")
+        seen += chunk
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    out, err = proc.communicate(timeout=600)
     stderr = (seen + err).decode()
     assert proc.returncode == 130, stderr
     last = stderr.strip().splitlines()[-1]          # after the progress bar, which it erases
