@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any, Callable, Dict, List, Mapping, NoReturn, Optional, Sequence, Tuple
 
 from .common import interrupt
-from .common.errors import Interrupted, RunnerError, SimulationError, UsageError
+from .common.errors import BuildFailed, Interrupted, RunnerError, SimulationError, UsageError
 from .common.process import exit_process
 from .common.tables import text_table
 from .cosim.fmus import build_fmus, build_log
@@ -169,7 +169,11 @@ def _build(args: argparse.Namespace, fmu_dir: Path, message: str) -> None:
         build_log(line)
         interrupt.check(message)
 
-    build_fmus(fmu_dir, log=log)
+    try:
+        build_fmus(fmu_dir, log=log)
+    except BuildFailed:
+        interrupt.check(message)          # the terminal's Ctrl-C stopped pythonfmu's builder too
+        raise
     interrupt.event("built")
 
 

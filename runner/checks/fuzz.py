@@ -1042,7 +1042,7 @@ def partial_json_path(path: Path) -> Path:
 def command(args: argparse.Namespace) -> int:
     """``fuzz``: exit status 0 if no anomaly was found, 1 otherwise (2 for bad arguments, 130
     interrupted: the cases finished so far are kept in ``--json``'s ``.partial.json``)."""
-    from ..common.errors import Interrupted, UsageError
+    from ..common.errors import BuildFailed, Interrupted, UsageError
     from ..common.files import write_files
     if args.cases < 1 or args.batch < 1 or args.jobs < 0 or not args.case_timeout > 0:
         raise UsageError("fuzz: --cases and --batch must be >= 1, --jobs >= 0, --case-timeout > 0")
@@ -1050,7 +1050,11 @@ def command(args: argparse.Namespace) -> int:
     stopped = "interrupted before the first case; nothing written"
     fmu_dir = Path(args.fmu_dir) if args.fmu_dir else default_fmu_dir()
     if not args.no_build:
-        build_fmus(fmu_dir, log=lambda line: (build_log(line), interrupt.check(stopped)))
+        try:
+            build_fmus(fmu_dir, log=lambda line: (build_log(line), interrupt.check(stopped)))
+        except BuildFailed:
+            interrupt.check(stopped)      # the terminal's Ctrl-C stopped pythonfmu's builder too
+            raise
     interrupt.check(stopped)
     models = tuple(dict.fromkeys(args.fmu)) if args.fmu else FMU_NAMES
     t0 = time.perf_counter()
