@@ -186,3 +186,14 @@ def test_locked_roll_keeps_p_zero_whatever_state_is_given():
     assert plant.state.omega[0] == 0.0
     free = Remus100Attitude(PlantParams(roll_mode="free"), state)
     assert free.state.omega == (0.7, 0.1, -0.2)
+
+
+def test_vector_setter_keeps_p_zero_with_roll_locked_like_the_state_setter():
+    plant = Remus100Attitude(PlantParams(), initial_state())
+    plant.vector = (1.0, 0.0, 0.0, 0.0, 0.7, 0.1, -0.2, 1.0, 2.0, 3.0)
+    assert plant.vector == (1.0, 0.0, 0.0, 0.0, 0.0, 0.1, -0.2, 1.0, 2.0, 3.0)
+    free = Remus100Attitude(PlantParams(roll_mode="free"), initial_state(roll_mode="free"))
+    free.vector = (1.0, 0.0, 0.0, 0.0, 0.7, 0.1, -0.2, 1.0, 2.0, 3.0)
+    assert free.vector[4] == 0.7
+    with pytest.raises(ValueError, match="10 entries"):
+        free.vector = (1.0, 0.0)

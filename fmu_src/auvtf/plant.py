@@ -328,9 +328,13 @@ class Remus100Attitude:
 
     @vector.setter
     def vector(self, y: Sequence[float]) -> None:
+        """Set the 10-vector; with roll locked p is taken as 0, as the ``state`` setter does."""
         if len(y) != 10:
             raise ValueError(f"plant state vector must have 10 entries, got {len(y)}")
-        self._y = tuple(y)
+        y = tuple(y)
+        if self.params.roll_mode == "locked":
+            y = y[:4] + (0.0,) + y[5:]
+        self._y = y
 
     def internal_steps(self, h: float) -> int:
         """Number of equal RK4 sub-steps used for a communication step h."""
