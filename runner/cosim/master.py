@@ -615,9 +615,7 @@ def _simulate(scenario: Scenario, controller: str, controller_params: Optional[M
         interrupt.event("stepping")
         loop_start = _time.perf_counter()
         try:
-            _loop(scenario, plant, ctrl, algorithm, run.data, w.p_out, w.c_out, w.p_in, w.c_in, w.p0, w.c0,
-                  w.r0, w.p_in0, w.c_from_plant, w.c_runner, w.cmd_cols, progress, injector, w.fault_col,
-                  stop, run.rows_done)
+            _loop(scenario, plant, ctrl, algorithm, run.data, w, progress, injector, stop, run.rows_done)
         finally:
             run.loop_time = _time.perf_counter() - loop_start
     except BaseException as exc:
@@ -687,10 +685,7 @@ class _LoopPlan:
 
 
 def _plan_loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str, data: np.ndarray,
-               p_out: List[int], c_out: List[int], p_in: List[int], c_in: List[int],
-               p0: int, c0: int, r0: int, p_in0: int, c_from_plant: Sequence[Tuple[int, int]],
-               c_runner: Tuple[int, int, int, int], cmd_cols: Tuple[int, int],
-               inj: Optional[FaultInjector], fault_col: int) -> _LoopPlan:
+               w: _Wiring, inj: Optional[FaultInjector]) -> _LoopPlan:
     """Preallocate everything the loop touches (nothing is allocated per step but Python floats)."""
     jacobi = algorithm != "gauss-seidel"
     time_of = scenario.time
@@ -704,33 +699,31 @@ def _plan_loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm:
         keep.append(arr)
         return ctypes.addressof(arr)
 
-    ci = (c_double * len(c_in))()
+    ci = (c_double * len(w.c_in))()
     keep.append(ci)
     ci_a = ctypes.addressof(ci)
     base = data.ctypes.data
-    cy, cz = cmd_cols
+    cy, cz = w.cmd_cols
     return _LoopPlan(
-        plant, ctrl, inj, data.shape[0] - 1, data.shape[1], scenario.step, jacobi,
-        algorithm == "jacobi-direct", time_of, scenario.setpoint, scenario.saturate, scenario.disturbance,
-        (c_double * data.size).from_address(base), base, 8 * data.shape[1],
-        array(c_uint, p_out), len(p_out), array(c_uint, c_out), len(c_out),
-        array(c_uint, p_in), len(p_in), array(c_uint, c_in), len(c_in), ci, ci_a,
-        tuple((ci_a + 8 * d, 8 * s, 8 * m) for d, s, m in _runs(c_from_plant)), c_runner, cy, cz,
-        8 * p0, 8 * c0, 8 * p_in0, r0, fault_col, (c_out[cy - c0], c_out[cz - c0]), keep)
+        plant=plant, ctrl=ctrl, inj=inj, n=data.shape[0] - 1, ncols=data.shape[1], h=scenario.step,
+        jacobi=jacobi, direct=algorithm == "jacobi-direct", time_of=time_of, setpoint=scenario.setpoint,
+        saturate=scenario.saturate, disturbance=scenario.disturbance,
+        flat=(c_double * data.size).from_address(base), base=base, rowbytes=8 * data.shape[1],
+        p_out_a=array(c_uint, w.p_out), n_pout=len(w.p_out), c_out_a=array(c_uint, w.c_out), n_cout=len(w.c_out),
+        p_in_a=array(c_uint, w.p_in), n_pin=len(w.p_in), c_in_a=array(c_uint, w.c_in), n_cin=len(w.c_in),
+        ci=ci, ci_a=ci_a, runs=tuple((ci_a + 8 * d, 8 * s, 8 * m) for d, s, m in _runs(w.c_from_plant)),
+        c_runner=w.c_runner, cy=cy, cz=cz, p_off=8 * w.p0, c_off=8 * w.c0, pin_off=8 * w.p_in0, r0=w.r0,
+        fault_col=w.fault_col, cmd_vrs=(w.c_out[cy - w.c0], w.c_out[cz - w.c0]), keep=keep)
 
 
 def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str, data: np.ndarray,
-          p_out: List[int], c_out: List[int], p_in: List[int], c_in: List[int],
-          p0: int, c0: int, r0: int, p_in0: int, c_from_plant: Sequence[Tuple[int, int]],
-          c_runner: Tuple[int, int, int, int], cmd_cols: Tuple[int, int],
-          progress: Optional[ProgressCallback], inj: Optional[FaultInjector], fault_col: int,
+          w: _Wiring, progress: Optional[ProgressCallback], inj: Optional[FaultInjector],
           stop: List[bool], rows_done: List[int]) -> None:
     """Step the run into ``data`` (``_plan_loop``, then the algorithm's loop).
 
     ``rows_done[0]`` is the number of completed rows when it returns or raises.
     """
-    lp = _plan_loop(scenario, plant, ctrl, algorithm, data, p_out, c_out, p_in, c_in, p0, c0, r0, p_in0,
-                    c_from_plant, c_runner, cmd_cols, inj, fault_col)
+    lp = _plan_loop(scenario, plant, ctrl, algorithm, data, w, inj)
     (_loop_jacobi if lp.jacobi else _loop_gauss_seidel)(lp, progress, stop, rows_done)
 
 
