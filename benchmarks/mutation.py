@@ -14,7 +14,9 @@ committed HEAD (``--worktree``: the tracked files as they are in the working tre
 run the fast tests (``pytest_add_cli_args_test_selection``) with ``--noconftest`` (the test
 conftest builds the FMUs; these tests do not need them). mutmut itself copies the staged tree into
 ``build/mutation/mutants/`` and puts that first on ``sys.path``; its forced-fail check proves the
-mutated copy is the one the tests import.
+mutated copy is the one the tests import. The pytest plugin ``benchmarks/mutmut_fast_first.py``
+(staged at the top level) runs each mutant's tests fastest first, so ``-x`` stops a killed
+mutant early.
 
 The result, per module (killed / total, %), is printed and written to ``results/mutation.json``
 (every mutant's status, the surviving mutants' diffs) and ``benchmarks/results/mutation.md``.
@@ -46,7 +48,7 @@ from typing import Dict, List, Optional, Sequence
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / "build" / "mutation"
 CORE = "fmu_src/auvtf"
-STAGED = ("fmu_src/auvtf", "runner", "tests", "pyproject.toml")
+STAGED = ("fmu_src/auvtf", "runner", "tests", "pyproject.toml", "benchmarks/mutmut_fast_first.py")
 MODULES = ("so3", "plant", "transverse", "it2fls", "proposed", "comparison", "scenario",
            "controller", "predictor", "closed_loop", "signals", "registry")
 TARGET_MODULES = ("so3", "plant", "transverse", "it2fls", "proposed", "comparison", "scenario")
@@ -74,6 +76,8 @@ def stage(work: Path, worktree: bool) -> None:
             tar.extractall(work, filter="data")
     (work / CORE).rename(work / "auvtf")
     shutil.rmtree(work / "fmu_src")
+    (work / "benchmarks" / "mutmut_fast_first.py").rename(work / "mutmut_fast_first.py")
+    shutil.rmtree(work / "benchmarks")
     if not (work / "pyproject.toml").read_text(encoding="utf-8").count("[tool.mutmut]"):
         raise SystemExit("mutation: pyproject.toml has no [tool.mutmut] section")
 
