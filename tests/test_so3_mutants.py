@@ -157,10 +157,16 @@ def test_log_at_the_cut_takes_the_side_of_prev(axis):
     # rho . prev > 0 (docstring, paper Remark 1).
     n = _unit(axis)
     r = Rotation.from_rotvec(math.pi * n).as_matrix()
-    for prev in (n + np.array([0.3, -0.2, 0.1]), -n + np.array([0.1, 0.3, -0.2])):
+    prevs = [(0.3, 1.0, -0.6), (-0.2, -1.0, 0.7), (1.0, -0.3, 0.2), (-1.0, 0.4, 0.9), (0.1, -0.5, 1.0)]
+    checked = 0
+    for prev in map(np.array, prevs):
+        if abs(np.dot(n, prev)) < 0.1:
+            continue
         rho = np.array(so3.log(_tup(r), tuple(prev)))
         side = 1.0 if np.dot(n, prev) > 0 else -1.0
         assert np.allclose(rho, side * math.pi * n, atol=1e-7)
+        checked += 1
+    assert checked >= 3
 
 
 def test_quaternion_of_a_scaled_rotation_is_unit():
