@@ -179,3 +179,22 @@ def test_quaternion_of_a_scaled_rotation_is_unit():
 def test_solve3_singular_message():
     with pytest.raises(ZeroDivisionError, match=r"^singular 3x3 matrix$"):
         so3.solve3(((0.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)), (1.0, 2.0, 3.0))
+
+
+@pytest.mark.parametrize("t", [3e-6, 4e-5, 9.9e-5])
+def test_exp_below_the_small_angle_threshold(t):
+    # The skew part of exp(v) is (sin t / t) S(v): relative accuracy 1e-12 (the series sin t / t
+    # = 1 - t^2/6 + ... must be right); the whole matrix is scipy's to rounding.
+    for _ in range(6):
+        v = t * _unit(RNG.normal(size=3))
+        r = np.array(so3.exp(tuple(v)))
+        assert np.allclose(r, Rotation.from_rotvec(v).as_matrix(), rtol=0.0, atol=2e-16)
+        a = sum((-1) ** k * t ** (2 * k) / math.factorial(2 * k + 1) for k in range(6))
+        assert np.allclose(0.5 * (r - r.T), a * _skew(v), rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize("axis", [(1, 1, 0), (1, -2, 2), (0, 1, 1)])
+def test_log_at_the_cut_without_prev_is_a_rotation_vector_of_norm_pi(axis):
+    n = _unit(axis)
+    rho = np.array(so3.log(_tup(Rotation.from_rotvec(math.pi * n).as_matrix())))
+    assert np.allclose(rho, math.pi * n, atol=1e-7) or np.allclose(rho, -math.pi * n, atol=1e-7)
