@@ -94,7 +94,8 @@ def saturated_lambda_step(lam: Vec2, e_w: Vec2, dtau: Vec2, K_lam: float, eps_la
     constant rate ``-2 c``. So lambda grows like a square root, never exponentially, when c < 0
     (holding the rate ``c / |lambda|^2`` over a sub-step instead overflowed ``math.exp`` for
     |lambda| near eps_lam and c << 0); when c > 0 it reaches the dead zone ``|lambda| = eps_lam``
-    in finite time and stays there (Remark 3: lambda_dot = 0 below eps_lam).
+    in finite time and stays there (Remark 3: lambda_dot = 0 below eps_lam). Second order in the
+    sub-step while ``|lambda|^2 >> 2 |c| h / substeps``, lower near the singularity (tests).
     """
     ly, lz = lam
     ey, ez = e_w
