@@ -727,22 +727,81 @@ def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str,
     (_loop_jacobi if lp.jacobi else _loop_gauss_seidel)(lp, progress, stop, rows_done)
 
 
+def _step_parts(lp: _LoopPlan) -> Tuple[Callable[..., Tuple[float, float]], Callable[..., Tuple[float, float]],
+                                        Callable[[float, float, int], None]]:
+    """The pieces of a communication point that both couplings share, as closures over the plan's
+    fields (one call each per point; the loops keep only the order in which they come):
+
+    - ``sense(k, t, row, ay_prev, az_prev)``: plant outputs into the row and the controller's
+      inputs, with the setpoint and the torque applied over the previous interval; returns the
+      setpoint;
+    - ``actuate(k, t, i, cmd_y, cmd_z, ay_prev, az_prev, theta_d, psi_d)``: the torque the plant
+      receives for a command (saturation or faults) and the disturbance, recorded in the row's
+      runner signals; returns the applied torque;
+    - ``step_plant(t, h, row)``: the plant's inputs from the row, then its doStep.
+    """
+    time_of, setpoint, saturate, disturbance = lp.time_of, lp.setpoint, lp.saturate, lp.disturbance
+    plant, ctrl, inj, memmove, flat = lp.plant, lp.ctrl, lp.inj, ctypes.memmove, lp.flat
+    pc, p_get, p_set, p_step = plant.component, plant.get_real, plant.set_real, plant.do_step
+    cc, c_set = ctrl.component, ctrl.set_real
+    p_out_a, n_pout, p_in_a, n_pin, c_in_a, n_cin = lp.p_out_a, lp.n_pout, lp.p_in_a, lp.n_pin, lp.c_in_a, lp.n_cin
+    ci, ci_a, runs, r0, fault_col = lp.ci, lp.ci_a, lp.runs, lp.r0, lp.fault_col
+    i_th, i_ps, i_ay, i_az = lp.c_runner
+    p_off, pin_off = lp.p_off, lp.pin_off
+
+    def sense(k: int, t: float, row: int, ay_prev: float, az_prev: float) -> Tuple[float, float]:
+        st = p_get(pc, p_out_a, n_pout, row + p_off)
+        if st:
+            raise plant.fail("fmi2GetReal", t, st)
+        for dst, src, size in runs:
+            memmove(dst, row + src, size)
+        if inj is not None:
+            ci[0:12] = inj.sense(k, ci[0:12])
+        theta_d, psi_d = setpoint(t)
+        ci[i_th] = theta_d
+        ci[i_ps] = psi_d
+        ci[i_ay] = ay_prev
+        ci[i_az] = az_prev
+        st = c_set(cc, c_in_a, n_cin, ci_a)
+        if st:
+            raise ctrl.fail("fmi2SetReal", t, st)
+        return theta_d, psi_d
+
+    def actuate(k: int, t: float, i: int, cmd_y: float, cmd_z: float, ay_prev: float, az_prev: float,
+                theta_d: float, psi_d: float) -> Tuple[float, float]:
+        if inj is None:
+            ay, az = saturate((cmd_y, cmd_z))
+        else:
+            ay, az = inj.actuate(k, cmd_y, cmd_z, ay_prev, az_prev)
+        dx, dy, dz = disturbance(t)
+        if inj is not None:
+            dx, dy, dz = inj.disturb(k, dx, dy, dz)
+            flat[i + fault_col] = inj.mask(k)
+        flat[i + r0:i + r0 + 7] = (theta_d, psi_d, ay, az, dx, dy, dz)   # RUNNER_SIGNALS
+        return ay, az
+
+    def step_plant(t: float, h: float, row: int) -> None:
+        st = p_set(pc, p_in_a, n_pin, row + pin_off)
+        if st:
+            raise plant.fail("fmi2SetReal", t, st)
+        st = p_step(pc, t, h, 1)
+        if st:
+            raise plant.fail("fmi2DoStep", t, st)
+
+    return sense, actuate, step_plant
+
+
 def _loop_gauss_seidel(lp: _LoopPlan, progress: Optional[ProgressCallback], stop: List[bool],
                        rows_done: List[int]) -> None:
     """Gauss-Seidel stepping (hot path: locals only, no allocation beyond Python floats).
 
     Per point: plant outputs -> controller inputs -> controller step -> saturation -> plant step.
     """
-    n, ncols, h, base, rowbytes, flat = lp.n, lp.ncols, lp.h, lp.base, lp.rowbytes, lp.flat
-    time_of, setpoint, saturate, disturbance = lp.time_of, lp.setpoint, lp.saturate, lp.disturbance
-    plant, ctrl, inj, memmove = lp.plant, lp.ctrl, lp.inj, ctypes.memmove
-    pc, p_get, p_set, p_step = plant.component, plant.get_real, plant.set_real, plant.do_step
-    cc, c_get, c_set, c_step = ctrl.component, ctrl.get_real, ctrl.set_real, ctrl.do_step
-    p_out_a, n_pout, c_out_a, n_cout = lp.p_out_a, lp.n_pout, lp.c_out_a, lp.n_cout
-    p_in_a, n_pin, c_in_a, n_cin = lp.p_in_a, lp.n_pin, lp.c_in_a, lp.n_cin
-    ci, ci_a, runs, r0, fault_col = lp.ci, lp.ci_a, lp.runs, lp.r0, lp.fault_col
-    i_th, i_ps, i_ay, i_az = lp.c_runner
-    cy, cz, p_off, c_off, pin_off = lp.cy, lp.cz, lp.p_off, lp.c_off, lp.pin_off
+    n, ncols, h, base, rowbytes, flat, time_of = lp.n, lp.ncols, lp.h, lp.base, lp.rowbytes, lp.flat, lp.time_of
+    ctrl = lp.ctrl
+    cc, c_get, c_step, c_out_a, n_cout, c_off = ctrl.component, ctrl.get_real, ctrl.do_step, lp.c_out_a, lp.n_cout, lp.c_off
+    cy, cz = lp.cy, lp.cz
+    sense, actuate, step_plant = _step_parts(lp)
     stride = max(1, (n + 1) // 100)
     next_report = stride - 1
     ay_prev = az_prev = 0.0
@@ -755,44 +814,16 @@ def _loop_gauss_seidel(lp: _LoopPlan, progress: Optional[ProgressCallback], stop
             row = base + k * rowbytes
             i = k * ncols
             flat[i] = t
-            st = p_get(pc, p_out_a, n_pout, row + p_off)
-            if st:
-                raise plant.fail("fmi2GetReal", t, st)
-            for dst, src, size in runs:
-                memmove(dst, row + src, size)
-            if inj is not None:
-                ci[0:12] = inj.sense(k, ci[0:12])
-            theta_d, psi_d = setpoint(t)
-            ci[i_th] = theta_d
-            ci[i_ps] = psi_d
-            ci[i_ay] = ay_prev
-            ci[i_az] = az_prev
-            st = c_set(cc, c_in_a, n_cin, ci_a)
-            if st:
-                raise ctrl.fail("fmi2SetReal", t, st)
+            theta_d, psi_d = sense(k, t, row, ay_prev, az_prev)
             st = c_step(cc, t, h, 1)
             if st:
                 raise ctrl.fail("fmi2DoStep", t, st)
             st = c_get(cc, c_out_a, n_cout, row + c_off)
             if st:
                 raise ctrl.fail("fmi2GetReal", t, st)
-            if inj is None:
-                ay, az = saturate((flat[i + cy], flat[i + cz]))
-            else:
-                ay, az = inj.actuate(k, flat[i + cy], flat[i + cz], ay_prev, az_prev)
-            dx, dy, dz = disturbance(t)
-            if inj is not None:
-                dx, dy, dz = inj.disturb(k, dx, dy, dz)
-                flat[i + fault_col] = inj.mask(k)
-            flat[i + r0:i + r0 + 7] = (theta_d, psi_d, ay, az, dx, dy, dz)   # RUNNER_SIGNALS
+            ay_prev, az_prev = actuate(k, t, i, flat[i + cy], flat[i + cz], ay_prev, az_prev, theta_d, psi_d)
             if k < n:
-                st = p_set(pc, p_in_a, n_pin, row + pin_off)
-                if st:
-                    raise plant.fail("fmi2SetReal", t, st)
-                st = p_step(pc, t, h, 1)
-                if st:
-                    raise plant.fail("fmi2DoStep", t, st)
-            ay_prev, az_prev = ay, az
+                step_plant(t, h, row)
             if progress is not None and k >= next_report:
                 progress(k + 1, n + 1)
                 next_report = k + stride if k + stride < n else n
@@ -817,16 +848,11 @@ def _loop_jacobi(lp: _LoopPlan, progress: Optional[ProgressCallback], stop: List
                  rows_done: List[int]) -> None:
     """Jacobi stepping (hot path as in ``_loop_gauss_seidel``): both FMUs step on the values of the
     previous step; the plant applies the command of two steps back (one with ``lp.direct``)."""
-    n, ncols, base, rowbytes, flat, direct = lp.n, lp.ncols, lp.base, lp.rowbytes, lp.flat, lp.direct
-    time_of, setpoint, saturate, disturbance = lp.time_of, lp.setpoint, lp.saturate, lp.disturbance
-    plant, ctrl, inj, memmove = lp.plant, lp.ctrl, lp.inj, ctypes.memmove
-    pc, p_get, p_set, p_step = plant.component, plant.get_real, plant.set_real, plant.do_step
-    cc, c_get, c_set, c_step = ctrl.component, ctrl.get_real, ctrl.set_real, ctrl.do_step
-    p_out_a, n_pout, c_out_a, n_cout = lp.p_out_a, lp.n_pout, lp.c_out_a, lp.n_cout
-    p_in_a, n_pin, c_in_a, n_cin = lp.p_in_a, lp.n_pin, lp.c_in_a, lp.n_cin
-    ci, ci_a, runs, r0, fault_col = lp.ci, lp.ci_a, lp.runs, lp.r0, lp.fault_col
-    i_th, i_ps, i_ay, i_az = lp.c_runner
-    cy, cz, p_off, c_off, pin_off = lp.cy, lp.cz, lp.p_off, lp.c_off, lp.pin_off
+    n, ncols, base, rowbytes, flat, direct, time_of = lp.n, lp.ncols, lp.base, lp.rowbytes, lp.flat, lp.direct, lp.time_of
+    ctrl = lp.ctrl
+    cc, c_get, c_step, c_out_a, n_cout, c_off = ctrl.component, ctrl.get_real, ctrl.do_step, lp.c_out_a, lp.n_cout, lp.c_off
+    cy, cz = lp.cy, lp.cz
+    sense, actuate, step_plant = _step_parts(lp)
     cmd_y, cmd_z = _initial_command(lp)
     old_y, old_z = cmd_y, cmd_z  # the command that reaches the plant (two or one steps back)
     stride = max(1, (n + 1) // 100)
@@ -842,40 +868,13 @@ def _loop_jacobi(lp: _LoopPlan, progress: Optional[ProgressCallback], stop: List
             row = base + k * rowbytes
             i = k * ncols
             flat[i] = t
-            st = p_get(pc, p_out_a, n_pout, row + p_off)
-            if st:
-                raise plant.fail("fmi2GetReal", t, st)
-            for dst, src, size in runs:
-                memmove(dst, row + src, size)
-            if inj is not None:
-                ci[0:12] = inj.sense(k, ci[0:12])
-            theta_d, psi_d = setpoint(t)
-            ci[i_th] = theta_d
-            ci[i_ps] = psi_d
-            ci[i_ay] = ay_prev
-            ci[i_az] = az_prev
-            st = c_set(cc, c_in_a, n_cin, ci_a)
-            if st:
-                raise ctrl.fail("fmi2SetReal", t, st)
-            if inj is None:
-                ay, az = saturate((old_y, old_z))
-            else:
-                ay, az = inj.actuate(k, old_y, old_z, ay_prev, az_prev)
-            dx, dy, dz = disturbance(t)
-            if inj is not None:
-                dx, dy, dz = inj.disturb(k, dx, dy, dz)
-                flat[i + fault_col] = inj.mask(k)
-            flat[i + r0:i + r0 + 7] = (theta_d, psi_d, ay, az, dx, dy, dz)   # RUNNER_SIGNALS
+            theta_d, psi_d = sense(k, t, row, ay_prev, az_prev)
+            ay, az = actuate(k, t, i, old_y, old_z, ay_prev, az_prev, theta_d, psi_d)
             st = c_step(cc, t, hk, 1)
             if st:
                 raise ctrl.fail("fmi2DoStep", t, st)
             if k < n:
-                st = p_set(pc, p_in_a, n_pin, row + pin_off)
-                if st:
-                    raise plant.fail("fmi2SetReal", t, st)
-                st = p_step(pc, t, hk, 1)
-                if st:
-                    raise plant.fail("fmi2DoStep", t, st)
+                step_plant(t, hk, row)
             st = c_get(cc, c_out_a, n_cout, row + c_off)
             if st:
                 raise ctrl.fail("fmi2GetReal", t, st)
