@@ -22,6 +22,7 @@ from typing import Dict, List, Tuple
 import numpy as np
 import pytest
 from fmpy.util import read_csv as fmpy_read_csv
+from fmpy.cross_check import validate_result as cross_check_validate
 from fmpy.util import read_ref_opt_file
 
 from auvtf.closed_loop import column_names
@@ -122,6 +123,7 @@ def test_fresh_run_passes_against_the_committed_reference(tmp_path, runs, scenar
     assert f"atol = {DEFAULT_ATOL:g}, rtol = {DEFAULT_RTOL:g}" in proc.stdout
 
 
+@pytest.mark.filterwarnings("ignore::DeprecationWarning")       # fmpy.cross_check imports scipy.ndimage.filters
 @pytest.mark.parametrize("controller", list(GAIN))
 def test_five_percent_gain_change_fails(tmp_path, runs, controller):
     proc = validate(runs["gain", controller], ref_path("scenario1", controller), cwd=tmp_path)
@@ -130,6 +132,13 @@ def test_five_percent_gain_change_fails(tmp_path, runs, controller):
     assert rows["controller.tau_y_cmd"][4].startswith("FAIL")
     assert rows["runner.theta_d"][4] == "ok"          # the setpoint does not depend on the gain
     assert re.search(r"^FAIL: \d+ of \d+ signals outside the tolerance", proc.stdout, re.M)
+    assert float(rows["controller.tau_y_cmd"][3]) > 1e3             # max |dev| / tol, as documented
+    # fmpy's Cross-Check band check passes the same run (None: no problem, at most 10 % of the
+    # samples outside its band).
+    opts = read_ref_opt_file(str(ref_path("scenario1", controller, "opt")))
+    assert cross_check_validate(fmpy_read_csv(str(runs["gain", controller])),
+                                fmpy_read_csv(str(ref_path("scenario1", controller))),
+                                opts["StartTime"], opts["StopTime"]) is None
 
 
 @pytest.mark.parametrize("signal", ["plant.theta", "controller.tau_y_cmd"])

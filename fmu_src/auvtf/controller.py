@@ -29,7 +29,7 @@ The rate command limit (``rate_command_limit``, beyond the paper): where the kin
 for a pitch or yaw rate above the limit, u = [omega_c, alpha_dot] is scaled down as a whole, so
 E u keeps its direction and rho_dot = -s k1 rho (0 < s <= 1) still decreases |rho| (with roll
 locked, mu = 0). The vehicle cannot follow faster rates anyway (15 N m against the pitch damping
-holds at most q = 0.27 rad/s); asking for them after a large upset (a stuck actuator that flips
+holds at most q = 0.27 rad/s: 188 q^2 + 2 u0 q = 15); asking for them after a large upset (a stuck actuator that flips
 the vehicle) drives alpha into the divergent "spinning" mode, from which the loop did not recover
 without the limit (docs/controller.md). 0 turns it off.
 

@@ -6,8 +6,9 @@ only pitch and yaw torques are actuated. Roll is either ``locked`` (p = 0, the p
 vertical-plane simulation) or ``free`` (roll obeys its own moment row).
 
 Integration: classic RK4 on (quaternion, rates, position) with the quaternion renormalized after
-every internal step. The prototype measured this at 3e-8 rad (0.01 s), 6e-8 rad (0.02 s), 2e-6 rad
-(0.05 s) against DOP853; see ``PlantParams.max_internal_step`` for the chosen default.
+every internal step. ``tests/test_independent_plant.py`` holds the default sub-step
+(``PlantParams.max_internal_step``) to 1e-6 rad of attitude against DOP853 on an independent
+matrix-form model, and ``tests/test_plant.py`` checks the fourth order of convergence.
 """
 
 from __future__ import annotations
@@ -175,7 +176,7 @@ def locked_roll_rk4(params: PlantParams) -> Callable[[Sequence[float], Vec3, flo
 
     The paper's vertical-plane plant has p = 0 always, so every p term of the rates vanishes and
     the four stage evaluations can be inlined without the function calls and 10-tuples of the
-    general path (about 30 % of the plant's cost). Each remaining expression is the general
+    general path (``benchmarks/bench_suite.py`` measures the plant's cost). Each remaining expression is the general
     one's, term for term and in the same order, so the results are the same floats; a test
     (``test_locked_roll_rk4_is_the_general_rk4``) holds the two paths to bit equality. The
     ``p`` entry of the state passes through (it is 0.0).

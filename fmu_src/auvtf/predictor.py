@@ -13,7 +13,7 @@ state at t_k through those d commands, each saturated at ``torque_limit`` (the a
 master applies), to the state at t_(k+d); the control law is evaluated there.
 
 The nominal model lacks the disturbance and every model error, and a prediction without them
-drifts (a prototype measured three times the steady-state error at d = 2). So the predictor also
+drifts, and its steady-state error grows with d. So the predictor also
 estimates the unmodelled moment m from the innovation of the interval just past::
 
     m <- m + a J (omega_measured(t_k) - omega_model(t_k)) / h,    a = h / (filter_time + h)
@@ -24,8 +24,8 @@ under the torque actually applied over that interval (the controller's ``tau_*_a
 first-order low pass of the innovation whose fixed point is the moment that makes the model
 reproduce the measurement over a step. (Low-passing the raw ``J (omega_meas - omega_model) / h``
 of a model without m instead, as a prototype did, underestimates m wherever the damping is
-steep: the pitch damping 188 q|q| absorbs part of the moment within the step, about 20 % at
-q = 0.12 rad/s; a test checks the fixed point.) It is not the IT2-FLS estimate, which serves
+steep: the pitch damping 188 q|q| absorbs part of the moment within the step; a test checks
+the fixed point.) It is not the IT2-FLS estimate, which serves
 the control law.
 
 The predictor holds no state of its own (the controller does, in immutable values), so that a

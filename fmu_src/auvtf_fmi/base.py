@@ -85,23 +85,12 @@ instance keeps its previous state exactly, and the next doStep returns fmi2Disca
 Value references: Real inputs, Real outputs, Real parameters, then other types, each group in
 declaration order; ``modelDescription.xml`` lists variables in value-reference order.
 
-Measured cost per call (CPython 3.11, pythonfmu 0.7.0, fmpy 0.3.32, this machine; best of 7 x 4000
-calls; ``benchmarks/bench_fmi_calls.py`` measures them), 16 Real inputs, 12 Real
-outputs, versus a plain pythonfmu model of the same shape (``tests/fixtures/GluePlainFmu.py``)::
-
-                                      pythonfmu default    FmuBase
-    fmpy getReal(12 outputs)              6.4 - 6.8 us      4.8 - 5.1 us
-    fmpy setReal(16 inputs)               8.4 - 8.9 us      5.9 - 6.2 us
-    raw fmi2GetReal (prebuilt ctypes)     3.5 - 3.8 us      2.0 - 2.2 us
-    raw fmi2SetReal (prebuilt ctypes)     5.2 - 5.6 us      2.4 - 2.6 us
-    Python method alone, get / set        1.7 / 2.6 us      0.48 / 0.50 us
-    doStep, base overhead only              -               0.7 us (+ on_step)
-
-The rest of the raw cost (~2 us) is pythonfmu's C++ (list building, method lookup, log drain) and
-ctypes; fmpy's getReal/setReal add ~3 us of array conversion on top, so a host should call
-``fmi2GetReal``/``fmi2SetReal`` with preallocated arrays.  Measured: 8000 x (setReal + doStep +
-getReal) on the dummy: 0.13 - 0.16 s through fmpy's convenience calls, 0.08 s through
-``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` with preallocated arrays.
+Cost per call: ``benchmarks/bench_fmi_calls.py`` times fmpy's getReal/setReal, the raw
+fmi2GetReal/fmi2SetReal with prebuilt ctypes arrays and doStep, for an FmuBase model and a plain
+pythonfmu model of the same shape (``tests/fixtures/GluePlainFmu.py``, 16 Real inputs, 12 Real
+outputs). What the base keeps off the hot path is above: flat lists, no per-call dict lookups.
+pythonfmu's C++ and ctypes cost the rest, and fmpy's getReal/setReal add array conversion on top,
+so a host should call ``fmi2GetReal``/``fmi2SetReal`` with preallocated arrays.
 """
 from __future__ import annotations
 

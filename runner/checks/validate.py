@@ -1,6 +1,7 @@
 """Strict comparison of a result CSV with a reference CSV (``python -m runner validate``).
 
-Unlike fmpy's ``validate_result`` (a band check that lets a 25 % gain change pass), every signal
+Unlike fmpy's Cross-Check ``validate_result`` (a band check, which passes a run with one gain
+5 % off: ``tests/test_runner_validate.py``), every signal
 of the reference is compared point by point on the reference's own time grid:
 
 - Time grid: every reference time must have a result sample within ``TIME_TOL`` (1e-9 s; covers
@@ -20,7 +21,7 @@ float arithmetic), so the tolerances only have to absorb another libm's last-ulp
 sin/cos/atan2/exp. ``tests/reference/sensitivity.py`` measures that: with every such call one ulp
 off, the largest deviation over both scenarios and all controllers is 2.5e-11 and the worst
 |dev| / tol ratio under these defaults about 0.01 (tests/reference/README.md), while a 5 % gain
-change or a one-sample shift exceeds the tolerance by factors of 1e3 to 1e10.
+change or a one-sample shift exceeds the tolerance by more than 1e3 (tested).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ if TYPE_CHECKING:
 
 # numpy and runner.cosim.results (which loads fmpy) are imported in the functions that use them: the
 # command line builds every sub-command's parser, which imports this module for the defaults, on
-# each call, and importing them here would add ~0.4 s to every command.
+# each call, and importing them here would add their import time to every command.
 
 DEFAULT_RTOL = 1e-9
 DEFAULT_ATOL = 1e-9

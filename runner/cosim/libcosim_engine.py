@@ -399,8 +399,8 @@ def _probe_parameters(export: Export, variables: Mapping[str, Sequence[Any]],
                       log: _ConsoleLog) -> Dict[str, Dict[str, Any]]:
     """The parameter values the FMUs of the exported system use, read back from libcosim.
 
-    A last-value observer fetches every variable of every FMU after every step (measured here:
-    +20-35 % stepping time), so the values are read from a second execution of the same system
+    A last-value observer fetches every variable of every FMU after every step (which
+    slows the stepping of the whole run), so the values are read from a second execution of the same system
     after one step.
     """
     from libcosimpy.CosimExecution import CosimExecution

@@ -47,10 +47,8 @@ time-optimal bang-bang manoeuvre (one switch, found by shooting) followed by the
 and polished/checked by scipy's L-BFGS-B with the exact discrete adjoint gradient (it stops at
 once at a KKT point; the Frank-Wolfe gap is reported per manoeuvre). On a grid finer than
 ``COARSE_STEP`` the solution on the coarse grid (expanded) is the initial guess instead. L-BFGS-B alone needs
-~2000 iterations (~45 s for Scenario 1) on this ill-conditioned problem; iLQR converges in 10-30
-iterations at h = 0.1 s (30-100 at h = 0.01 s, 100-200 for the chattering optimum of a
-frictionless double integrator). Run time: ~0.1 s (Scenario 1), ~0.3 s (Scenario 2), ~1 s
-(Scenario 2 with preview); the h = 0.01 s variants ~1-3 s (preview ~7 s).
+thousands of iterations on this ill-conditioned problem; iLQR, with its second-order model of the
+cost, converges in tens (``Floor.iterations`` records how many).
 
 Why the sum of window minima is a lower bound: every ISE term is >= 0, so dropping the samples
 outside the windows (holds between and after manoeuvres) cannot raise the minimum. Without
