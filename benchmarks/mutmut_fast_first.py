@@ -6,10 +6,15 @@ duration mutmut measured for each in its stats run (``mutants/mutmut-stats.json`
 first, so that a quick unit test, where one fails, stops the run before the slow trajectory
 tests. Survivors still run every covering test. Without the stats file (mutmut's own stats run)
 the order is left alone. The staged tree has it at its top level, which is on ``sys.path``.
+
+It also calls ``gc.freeze()`` once the tests are collected: mutmut forks one child per mutant
+from the process that imported every test module, numpy and scipy, and each full garbage
+collection in a child would otherwise walk that whole inherited heap again.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 from pathlib import Path
 from typing import Dict, Optional
@@ -34,3 +39,4 @@ def pytest_collection_modifyitems(session, config, items):
     durations = _durations()
     if durations:
         items.sort(key=lambda item: durations.get(item.nodeid, 0.0))
+    gc.freeze()
