@@ -347,6 +347,8 @@ def _setup_compare(p: argparse.ArgumentParser) -> None:
                    help="shorten every scenario to T seconds (quick checks)")
     p.add_argument("--no-couplings", action="store_false", dest="couplings",
                    help="leave out the Jacobi-coupling runs (1 and 2 steps of delay; DIR/coupling/)")
+    p.add_argument("--no-faults", action="store_false", dest="faults",
+                   help="leave out the runs of the fault scenario faults_example (recovery table; DIR/faults/)")
     _add_progress(p, "line")
     _add_fmu_options(p)
 
@@ -379,11 +381,12 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     out = Path(args.out)
     compare.check_output_dir(out)
     specs = [scenarios.load(name) for name in (args.scenarios or compare.PAPER_SCENARIOS)]
+    fault_spec = scenarios.load(compare.FAULT_SCENARIO) if args.faults else None
     controllers = args.controllers or list(CONTROLLERS)
     overrides = {}
     for c in controllers:
         sets = _compare_sets(c, args.sets)
-        for spec in specs:
+        for spec in specs + ([fault_spec] if fault_spec else []):
             _overrides(spec, c, sets)          # validate each scenario's file overrides with --set
         overrides[c] = _set_overrides(c, sets)
     fmu_dir = _fmu_dir(args)
@@ -392,7 +395,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     show = args.progress if args.progress is not None else sys.stderr.isatty()
     try:
         compare.compare(out, specs, controllers, overrides, args.jobs, show, fmu_dir, args.stop_time,
-                        args.couplings)
+                        args.couplings, fault_spec)
     except OSError as exc:
         raise UsageError(f"cannot write the results under {out}: {exc}") from None
     return 0

@@ -92,6 +92,32 @@ def test_writes_metrics_figures_and_report(study):
     assert "Master coupling" in report and "Actuator floor" in report
 
 
+def test_fault_runs_beside_the_study(tmp_path):
+    """`compare` also runs the fault scenario (shortened: the faults that start before the stop
+    time), writes it under faults/ and its recovery into metrics.json and report.md; --no-faults
+    leaves it out."""
+    out = tmp_path / "out"
+    proc = compare("--out", str(out), "--scenario", "scenario1", "--controller", "proposed", "--stop-time", "260",
+                   "--no-couplings")
+    assert proc.returncode == 0, proc.stderr
+    assert "2 runs" in proc.stdout and "1 with faults" in proc.stdout
+    doc = json.loads((out / "metrics.json").read_text())
+    assert set(doc["metrics"]) == {"scenario1"} and list(doc["metrics"]["scenario1"]) == ["proposed"]
+    (dropout,) = doc["faults"]["proposed"]                       # the only fault before 260 s
+    assert dropout["kind"] == "sensor_dropout" and (dropout["start"], dropout["end"]) == (200.0, 220.0)
+    run = json.loads((out / "faults" / "faults_example" / "proposed.json").read_text())
+    assert run["scenario"]["stop_time"] == 260.0
+    recovery = run["faults"]["faults"][0]["recovery"]
+    assert recovery["recovered"] and dropout["recovery_time_s"] == recovery["recovery_time_s"]
+    assert doc["fault_runs"]["scenario"] == "faults_example"
+    assert "Fault recovery" in (out / "report.md").read_text()
+    out2 = tmp_path / "no_faults"
+    proc = compare("--out", str(out2), "--scenario", "scenario1", "--controller", "proposed", "--stop-time", "260",
+                   "--no-couplings", "--no-faults")
+    assert proc.returncode == 0, proc.stderr
+    assert not (out2 / "faults").exists() and "faults" not in json.loads((out2 / "metrics.json").read_text())
+
+
 @pytest.mark.parametrize("under_file", [False, True])
 def test_bad_output_directory_is_exit_2_with_one_line(tmp_path, under_file):
     bad = tmp_path / "a_file"

@@ -3,7 +3,9 @@
 ``python -m runner compare [--out DIR]`` runs every (scenario, controller) co-simulation in
 parallel worker processes (one per core), writes each run's CSV/JSON, then computes the
 metrics, the figures and ``report.md`` in the parent. A single progress line on stderr counts
-the simulated steps of all runs together.
+the simulated steps of all runs together. Besides the study it runs every controller under the
+Jacobi couplings (``COUPLINGS``) and through the fault scenario ``FAULT_SCENARIO`` (Gauss-Seidel;
+only the recovery of its runs enters metrics.json and the report, ``fault_recoveries``).
 
 Workers are separate processes because pythonfmu FMUs run inside the host's interpreter (one
 GIL): processes are the only way to use both cores. The parent loads no FMU before forking.
@@ -39,6 +41,10 @@ PAPER_SCENARIOS = ("scenario1", "scenario2")
 COUPLINGS = (("jacobi-direct", True), ("jacobi", True), ("jacobi-direct", False), ("jacobi", False))
 #: Where the coupling runs go, below the study's directory.
 COUPLING_DIR = "coupling"
+#: The bundled fault scenario every controller also runs (Gauss-Seidel), for the recovery table,
+#: and where its runs go, below the study's directory.
+FAULT_SCENARIO = "faults_example"
+FAULT_DIR = "faults"
 
 
 def coupling_label(algorithm: str, compensated: bool) -> str:
@@ -59,6 +65,7 @@ class RunTask:
     fmu_dir: Optional[Path]
     algorithm: str = "gauss-seidel"
     coupling: str = ""                  # '' for the study's Gauss-Seidel runs, else coupling_label
+    faults: Tuple[Any, ...] = ()        # a fault run's faults (runner.cosim.faults.Fault); () else
 
 
 @dataclass(frozen=True)
@@ -74,6 +81,7 @@ class RunOutcome:
     csv_path: Path
     json_path: Path
     wall_time: float
+    faults: Optional[Dict[str, Any]] = None    # a fault run's recovery (runner.cosim.faults.report)
 
 
 _PROGRESS: Optional["mp.Queue[Tuple[int, int, int]]"] = None
@@ -91,7 +99,7 @@ def _run(task: RunTask) -> RunOutcome:
     too): the rows computed so far are written as ``<controller>.partial.csv|json`` here, and the
     ``Interrupted`` that goes back to the parent says where (``kept``), without the rows.
     """
-    from ..cosim import master, results
+    from ..cosim import faults, master, results
 
     def report(done: int, total: int) -> None:
         if _PROGRESS is not None:
@@ -101,7 +109,7 @@ def _run(task: RunTask) -> RunOutcome:
     result = None
     try:
         result = master.simulate(task.scenario, task.controller, task.controller_params,
-                                 task.plant_params, task.algorithm, report, task.fmu_dir)
+                                 task.plant_params, task.algorithm, report, task.fmu_dir, task.faults)
         interrupt.check()
         csv_path, json_path = results.write_result(result, task.out_dir, before_commit=interrupt.check)
     except Interrupted as exc:
@@ -110,7 +118,8 @@ def _run(task: RunTask) -> RunOutcome:
         results.keep_partial(exc, task.out_dir)
         raise _portable(exc, task) from None
     return RunOutcome(task.scenario.name, task.controller, task.coupling, tuple(result.names), result.data,
-                      result.parameters, csv_path, json_path, result.wall_time)
+                      result.parameters, csv_path, json_path, result.wall_time,
+                      faults.report(result) if task.faults else None)
 
 
 def _portable(exc: Interrupted, task: RunTask) -> Interrupted:
@@ -165,7 +174,8 @@ def run_study(pool: ProcessPoolExecutor, progress: "mp.Queue[Tuple[int, int, int
     total = [t.scenario.steps + 1 for t in tasks]
     outcomes: List[RunOutcome] = []
     line = Line(show_progress)
-    futures = {pool.submit(_run, t): t for t in tasks}
+    # Longest runs first, so that no long run is left to finish alone at the end.
+    futures = {pool.submit(_run, t): t for t in sorted(tasks, key=lambda t: -t.scenario.steps)}
     pending = set(futures)
     interrupt.event("runs started")
     while pending:
@@ -309,20 +319,46 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
                for name, runs in by_scenario.items()}
     per_scenario = {n: a.metrics for n, a in analyzed.items()}
     normalized = {n: a.normalized for n, a in analyzed.items()}
+    recoveries = fault_recoveries(outcomes)
     with write_group(before_commit=lambda: interrupt.commit(_not_analyzed(out))) as group:
         csv_path, json_path = metrics.write_metrics_files(
             out, per_scenario, normalized,
-            {"runs": [str(o.csv_path) for o in outcomes if not o.coupling],
+            {"runs": [str(o.csv_path) for o in outcomes if not o.coupling and o.faults is None],
              "floor": {n: a.floor_ise for n, a in analyzed.items()},
-             "coupling": {n: {f"{c}/{k}": m for (c, k), m in a.coupling.items()} for n, a in analyzed.items()}})
+             "coupling": {n: {f"{c}/{k}": m for (c, k), m in a.coupling.items()} for n, a in analyzed.items()},
+             **recoveries})
         for name, future in figures.items():
             staged = future.result()
             analyzed[name].figures = {stem: out / "figures" / path.name for stem, path in staged.items()}
             for stem, path in staged.items():
                 group.move(path, analyzed[name].figures[stem])
         report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
-                                          notes=notes)
+                                          notes=notes, faults=recoveries)
     return csv_path, json_path, report_path, analyzed
+
+
+def fault_recoveries(outcomes: Sequence[RunOutcome]) -> Dict[str, Any]:
+    """The fault runs' recovery, for metrics.json: ``faults`` = {controller: [one entry per fault:
+    kind, start, duration, end (None: to the end of the run), the fault's own keys, and its
+    recovery (``runner.cosim.faults.recovery``)]} and ``fault_runs`` (scenario, definition,
+    bound and the run files); {} without fault runs."""
+    runs = [o for o in outcomes if o.faults is not None]
+    if not runs:
+        return {}
+    per_controller: Dict[str, List[Dict[str, Any]]] = {}
+    for o in runs:
+        entries = []
+        for f in o.faults["faults"]:
+            entry = {k: v for k, v in f.items() if k != "recovery"}
+            entry["end"] = None if f["duration"] is None else f["start"] + f["duration"]
+            entry.update(f["recovery"])
+            entries.append(entry)
+        per_controller[o.controller] = entries
+    return {"faults": per_controller,
+            "fault_runs": {"scenario": runs[0].scenario, "algorithm": "gauss-seidel",
+                           "definition": runs[0].faults["definition"], "window_s": runs[0].faults["window_s"],
+                           "bound_rad": {o.controller: o.faults["bound_rad"] for o in runs},
+                           "runs": {o.controller: str(o.json_path) for o in runs}}}
 
 
 def _columns_by_scenario(scenarios: Mapping[str, Scenario], outcomes: Sequence[RunOutcome]) -> Tuple[
@@ -335,6 +371,8 @@ def _columns_by_scenario(scenarios: Mapping[str, Scenario], outcomes: Sequence[R
     params: Dict[str, Dict[str, Dict[str, Any]]] = {}
     coupled: Dict[str, Dict[Tuple[str, str], Dict[str, float]]] = {}
     for o in outcomes:
+        if o.faults is not None:                     # fault runs: their recovery only (fault_recoveries)
+            continue
         cols = {name: o.data[:, i] for i, name in enumerate(o.names)}
         if o.coupling:
             limit = scenarios[o.scenario].torque_limit
@@ -348,8 +386,10 @@ def _columns_by_scenario(scenarios: Mapping[str, Scenario], outcomes: Sequence[R
 
 def study_tasks(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str],
                 overrides: Mapping[str, Mapping[str, Mapping[str, Any]]], fmu_dir: Optional[Path],
-                stop_time: Optional[float], couplings: bool) -> Tuple[Dict[str, Scenario], List[RunTask]]:
-    """The study's scenarios (shortened to ``stop_time``) and its runs, in report order."""
+                stop_time: Optional[float], couplings: bool,
+                fault_spec: Optional[Any] = None) -> Tuple[Dict[str, Scenario], List[RunTask]]:
+    """The study's scenarios (shortened to ``stop_time``) and its runs, in report order; then
+    the runs of ``fault_spec`` (a fault scenario, ``fault_tasks``), which are not in the scenarios."""
     scenarios: Dict[str, Scenario] = {}
     tasks: List[RunTask] = []
     for spec in scenario_specs:
@@ -367,17 +407,43 @@ def study_tasks(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[
                 tasks.append(RunTask(len(tasks), sc, controller,
                                      cparams if compensated else dict(cparams, delay_steps=0), pparams,
                                      out / COUPLING_DIR / label, fmu_dir, algorithm, label))
+    if fault_spec is not None:
+        tasks += fault_tasks(out / FAULT_DIR, fault_spec, controllers, overrides, fmu_dir, stop_time, len(tasks))
     return scenarios, tasks
+
+
+def fault_tasks(out: Path, spec: Any, controllers: Sequence[str],
+                overrides: Mapping[str, Mapping[str, Mapping[str, Any]]], fmu_dir: Optional[Path],
+                stop_time: Optional[float], first_index: int = 0) -> List[RunTask]:
+    """One Gauss-Seidel run of the fault scenario ``spec`` per controller, into ``out``.
+
+    Shortened to ``stop_time``, a run keeps only the faults that start before it (none: no runs).
+    """
+    sc = spec.scenario if stop_time is None else replace(spec.scenario, stop_time=stop_time)
+    faults = tuple(f for f in spec.faults if f.start < sc.stop_time)
+    if not faults:
+        return []
+    tasks = []
+    for controller in controllers:
+        ov = overrides[controller]
+        cparams = {**spec.controller_overrides(controller), **ov["controller"]}
+        pparams = {**spec.plant_overrides(), **ov["plant"]}
+        tasks.append(RunTask(first_index + len(tasks), sc, controller, cparams, pparams, out, fmu_dir,
+                             faults=faults))
+    return tasks
 
 
 def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str],
             overrides: Mapping[str, Mapping[str, Mapping[str, Any]]], jobs: int,
             show_progress: bool, fmu_dir: Optional[Path] = None,
-            stop_time: Optional[float] = None, couplings: bool = True) -> Dict[str, Any]:
+            stop_time: Optional[float] = None, couplings: bool = True,
+            fault_spec: Optional[Any] = None) -> Dict[str, Any]:
     """The whole study; ``overrides[controller] = {"controller": {...}, "plant": {...}}``.
 
     With ``couplings`` it also runs every controller under the ``COUPLINGS`` (results under
-    ``<out>/coupling/<algorithm>[-uncompensated]/``) for the report's master-coupling table.
+    ``<out>/coupling/<algorithm>[-uncompensated]/``) for the report's master-coupling table;
+    with a ``fault_spec`` (the ``FAULT_SCENARIO``'s spec) every controller runs it too (under
+    ``<out>/faults/``), for the recovery table (``faults`` in metrics.json, ``fault_recoveries``).
     Interrupted (``runner.common.interrupt``): the runs that finished keep their files, the
     running ones their rows as ``.partial`` files, the metrics, figures and report are not
     written, and no directory the study created is left empty (``Interrupted`` says what is kept).
@@ -385,7 +451,8 @@ def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str]
     from .report import format_normalized_table
 
     check_output_dir(out)
-    scenarios, tasks = study_tasks(out, scenario_specs, controllers, overrides, fmu_dir, stop_time, couplings)
+    scenarios, tasks = study_tasks(out, scenario_specs, controllers, overrides, fmu_dir, stop_time, couplings,
+                                   fault_spec)
     t0 = time.perf_counter()
     jobs = max(1, min(jobs, len(tasks)))
     ctx = _context()
@@ -415,7 +482,8 @@ def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str]
         print(format_normalized_table(a.normalized, title=f"{name}: normalized indicators (J_i / sum J)"))
         print()
     print(f"{len(outcomes)} runs ({sum(t.scenario.steps for t in tasks)} steps; "
-          f"{sum(1 for t in tasks if t.coupling)} of them under Jacobi couplings) in {runs_time:.1f} s "
+          f"{sum(1 for t in tasks if t.coupling)} of them under Jacobi couplings, "
+          f"{sum(1 for t in tasks if t.faults)} with faults) in {runs_time:.1f} s "
           f"on {jobs} processes; with metrics, figures and report {time.perf_counter() - t0:.1f} s")
     for path in (csv_path, json_path, report_path):
         print(f"  {path}")

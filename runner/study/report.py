@@ -345,6 +345,70 @@ def _coupling_section(scen: ScenarioResult) -> List[str]:
     return out + [""]
 
 
+def _vec(values: Sequence[float], scale: float = 1.0) -> str:
+    return "[" + ", ".join(f"{v * scale:.4g}" for v in values) + "]"
+
+
+def fault_label(entry: Mapping[str, Any]) -> str:
+    """A fault of metrics.json's ``faults`` as ``kind`` and its own keys, in the file's units."""
+    kind, deg = entry["kind"], 180.0 / math.pi
+    if kind in ("sensor_dropout", "sensor_nan"):
+        detail = f"signals {entry['signals']}"
+    elif kind == "sensor_noise":
+        detail = f"std {entry['attitude_std'] * deg:.4g} deg, {entry['omega_std'] * deg:.4g} deg/s"
+    elif kind == "sensor_bias":
+        detail = f"bias {_vec(entry['attitude_bias'], deg)} deg, {_vec(entry['omega_bias'], deg)} deg/s"
+    elif kind == "actuator_stuck":
+        value = entry.get("value")
+        detail = f"{entry['axis']}, " + ("at the torque applied before" if value is None else f"at {value:g} N m")
+    elif kind == "actuator_rate_limit":
+        detail = f"{entry['axis']}, {entry['rate']:g} N m/s"
+    elif kind == "torque_limit":
+        detail = f"{entry['limit']:g} N m"
+    elif kind == "disturbance_step":
+        detail = f"{_vec(entry['torque'])} N m"
+    else:
+        detail = ""
+    return f"`{kind}`" + (f" ({detail})" if detail else "")
+
+
+def fault_window(entry: Mapping[str, Any]) -> str:
+    """``[start, end)`` of a fault, in s (``end`` for one that lasts to the end of the run)."""
+    end = "end" if entry.get("end") is None else f"{entry['end']:g}"
+    return f"[{entry['start']:g}, {end})"
+
+
+def recovery_cell(entry: Mapping[str, Any]) -> str:
+    """A fault's recovery time after its end (s), or why there is none."""
+    if entry.get("recovered") is None:
+        return "n/a"
+    if not entry["recovered"]:
+        return "not recovered"
+    return f"{entry['recovery_time_s']:.3g} s"
+
+
+def _faults_section(faults: Optional[Mapping[str, Any]]) -> List[str]:
+    if not faults or not faults.get("faults"):
+        return []
+    runs, per_controller = faults["fault_runs"], faults["faults"]
+    controllers = list(per_controller)
+    out = [f"## Fault recovery (`{runs['scenario']}`, Gauss-Seidel)", "",
+           f"Each controller runs the fault scenario `{runs['scenario']}` once. Per fault: the time from "
+           "the fault's end until the loop has recovered and, in parentheses, the largest attitude error "
+           f"from the fault's start until then (rad). Definition: {runs['definition']}.", ""]
+    rows = []
+    for i, entry in enumerate(per_controller[controllers[0]]):
+        cells = []
+        for c in controllers:
+            e = per_controller[c][i]
+            peak = e.get("max_error_rad")
+            cells.append(recovery_cell(e) + (f" ({_fmt(peak, 3)})" if peak is not None else ""))
+        rows.append([fault_label(entry), fault_window(entry)] + cells)
+    out += markdown_table(["fault", "window (s)"] + [label(c) for c in controllers], rows,
+                          "ll" + "r" * len(controllers))
+    return out + [""]
+
+
 def _scenario_section(scen: ScenarioResult, base: Path) -> List[str]:
     from .plots import FIGURES
     out = [f"## {scen.name}", "", f"{scen.description} (stop time {scen.stop_time:g} s, step "
@@ -398,11 +462,12 @@ def _gains_section(scenarios: Sequence[ScenarioResult]) -> List[str]:
 def write_report(out_dir: PathLike, scenarios: Sequence[ScenarioResult],
                  claims: Optional[Sequence[ClaimCheck]] = None,
                  title: str = "Reproduction of the paper's simulation study (Sec. 4)",
-                 notes: Sequence[str] = ()) -> Path:
+                 notes: Sequence[str] = (), faults: Optional[Mapping[str, Any]] = None) -> Path:
     """Write ``<out_dir>/report.md`` atomically and return its path.
 
     ``claims`` defaults to ``check_claims`` of ``scenarios``; figure links are relative to
-    ``out_dir``; ``notes`` are extra paragraphs placed after the introduction.
+    ``out_dir``; ``notes`` are extra paragraphs placed after the introduction; ``faults`` (the
+    ``faults`` and ``fault_runs`` of metrics.json) adds the fault-recovery table.
     """
     from ..cosim.results import write_files
     base = Path(out_dir)
@@ -424,6 +489,7 @@ def write_report(out_dir: PathLike, scenarios: Sequence[ScenarioResult],
     lines += _claims_section(claims)
     for scen in scenarios:
         lines += _scenario_section(scen, base)
+    lines += _faults_section(faults)
     lines += _gains_section(scenarios)
     text = "\n".join(lines).rstrip("\n") + "\n"
     path = base / "report.md"
