@@ -8,7 +8,10 @@ real master over trivial FMUs with the same variables), the per-step cost of eve
 of the master itself, the peak memory of one run, the growth with simulated time (1x, 4x, 16x)
 and the end-to-end commands a user types (``python -m runner run scenario1``, ``compare``). It
 prints one markdown report and writes it atomically to ``benchmarks/results/latest.md`` (the raw
-samples to ``latest.json`` beside it). ``benchmarks/README.md`` explains every row.
+samples to ``latest.json`` beside it, with their ``summary``: the headline numbers the README's
+speed table is generated from by ``python -m runner readme``; both files are committed).
+``--from-json FILE`` rewrites both from an earlier run's raw samples without measuring.
+``benchmarks/README.md`` explains every row.
 
 Everything runs on FMUs built by this script into a temporary directory (never ``build/fmu``),
 so a concurrent build cannot change them under the measurement. No test asserts on timings:
@@ -376,9 +379,10 @@ def retrying(fn: Callable[[], Dict[str, Any]], attempts: int = 3) -> Dict[str, A
 
 
 _RUN_LINE = re.compile(r"wall time\s+([\d.]+) s \(stepping loop ([\d.]+) s\)")
-#: compare's summary line, e.g. "6 runs (54000 steps) in 5.0 s on 2 processes; total 10.2 s" (the
-#: last number is the time with metrics, figures and report; its wording has varied).
-_COMPARE_LINE = re.compile(r"^(\d+) runs \((\d+) steps\) in ([\d.]+) s on (\d+) process(?:es)?;.*?([\d.]+) s\s*$",
+#: compare's summary line, e.g. "6 runs (54000 steps) in 5.0 s on 2 processes; total 10.2 s" or
+#: "25 runs (234000 steps; 16 of them under Jacobi couplings, 3 with faults) in ..." (the last
+#: number is the time with metrics, figures and report; its wording has varied).
+_COMPARE_LINE = re.compile(r"^(\d+) runs \((\d+) steps[^)]*\) in ([\d.]+) s on (\d+) process(?:es)?;.*?([\d.]+) s\s*$",
                            re.M)
 
 
@@ -409,13 +413,19 @@ def sample_imports() -> Dict[str, Any]:
     return {"wall": res["wall"], "maxrss_kib": res["maxrss_kib"]}
 
 
-def sample_compare(fmu_dir: Path, out: Path) -> Dict[str, Any]:
+#: The options of the ``compare`` the target was set for: the paper's 6 runs (both scenarios x three
+#: controllers), without the Jacobi-coupling and fault runs the full command adds.
+COMPARE_PAPER = ("--no-couplings", "--no-faults")
+
+
+def sample_compare(fmu_dir: Path, out: Path, args: Sequence[str] = ()) -> Dict[str, Any]:
+    """One ``python -m runner compare [args]`` process, its wall time split by its summary line."""
     shutil.rmtree(out, ignore_errors=True)
     res = _checked(run_child([sys.executable, "-m", "runner", "compare", "--out", str(out), "--no-progress",
-                              "--fmu-dir", str(fmu_dir)]), "runner compare")
+                              "--fmu-dir", str(fmu_dir), *args]), "runner compare")
     m = _COMPARE_LINE.search(res["stdout"])
     d: Dict[str, Any] = {"wall": res["wall"], "maxrss_kib": res["maxrss_kib"], "cpu": res["cpu"],
-                         "rebuilt": "built " in res["stdout"] + res["stderr"]}
+                         "rebuilt": "built " in res["stdout"] + res["stderr"], "args": list(args)}
     if m:
         d.update(runs=int(m.group(1)), steps=int(m.group(2)), runs_time=float(m.group(3)),
                  processes=int(m.group(4)), total=float(m.group(5)))
@@ -800,6 +810,10 @@ class Suite:
             self.data["linearity"] = self.section("linearity", lambda: self.linearity(sc, real))
             self.data["e2e"] = self.section("end to end", lambda: self.end_to_end(real, tmp / "e2e"))
             if not args.no_compare:
+                self.data["compare_paper"] = self.section(
+                    "compare (paper's 6 runs)", lambda: [retrying(lambda: sample_compare(real, tmp / "compare",
+                                                                                         COMPARE_PAPER))
+                                                         for _ in range(self.few)])
                 self.data["compare"] = self.section(
                     "compare", lambda: [retrying(lambda: sample_compare(real, tmp / "compare"))
                                         for _ in range(self.few)])
@@ -854,8 +868,10 @@ class Suite:
     # ------------------------------------------------------------------------- the report
 
     def report(self) -> str:
-        """The markdown report of this run (``Report``)."""
-        return Report(self.data, self.sections, self.repeat, self.few, self.controllers).text()
+        """The markdown report of this run (``Report``); puts its ``summary`` into the data."""
+        rep = Report(self.data, self.sections, self.repeat, self.few, self.controllers)
+        self.data["summary"] = rep.summary()
+        return rep.text()
 
 
 def _row(label: str, cells: List[str]) -> str:
@@ -928,6 +944,101 @@ class Report:
         """Median stepping-loop time per step of each linearity factor."""
         return {f: med([x[key] / x["steps"] for x in xs]) for f, xs in self.d["linearity"].items()}
 
+    def noisy_sections(self) -> List[str]:
+        """The suite's sections during which other processes used more than 0.25 CPUs."""
+        return [name for name, s in self.sections.items() if s["other_cpus"] > 0.25]
+
+    def busy(self) -> bool:
+        """Whether other processes competed for the CPUs (the report's warning)."""
+        d = self.d
+        return (d["cpu"]["other_cpus"] > 0.25 or d["load_start"][0] > 0.5 * (d["machine"]["logical_cpus"] or 1)
+                or bool(self.noisy_sections()))
+
+    # -- the summary (what the README's speed table is generated from) ---------------------------
+
+    def summary(self) -> Dict[str, Any]:
+        """The headline numbers of this run, written into the JSON as ``summary``: the README's
+        speed block is generated from them by ``python -m runner readme`` (which reads the JSON,
+        never this script). Times in s, per-step costs in us, memory in MB (1e6 bytes)."""
+        d = self.d
+        lin = self.per_step_loop()
+        return {"steps": self.n, "stop_time_s": d["stop_time"], "repeat": self.repeat, "quick": d["quick"],
+                "started": d["started"], "git": d["git"],
+                "machine": {k: d["machine"].get(k) for k in ("model", "mhz", "logical_cpus", "virtualized")},
+                "versions": d["versions"],
+                "load": {"start": list(d["load_start"]), "end": list(d["load_end"]),
+                         "other_cpus": d["cpu"]["other_cpus"], "busy": self.busy()},
+                "controllers": {c: self.controller_summary(c) for c in self.C},
+                "compare": self.compare_summary("compare"), "compare_paper": self.compare_summary("compare_paper"),
+                "peak_memory_mb": d["memory"]["fmpy"]["maxrss_kib"] * 1024 / 1e6,
+                "linearity": {f: lin[f] / lin["1"] for f in lin if f != "1"},
+                "spread": self.largest_spread(), "targets": self.target_values()}
+
+    def controller_summary(self, c: str) -> Dict[str, Any]:
+        """One controller's whole-run times, ratios and per-step parts."""
+        mw, n = self.mw, self.n
+        parts = self.time_parts(c)
+        return {"in_process_s": mw(c, "inproc"), "fmus_s": mw(c, "fmpy"), "call_floor_s": mw(c, "floor"),
+                "fmi_adds_over_floor": self.fmi_adds(c) / mw(c, "floor", "loop"),
+                "libcosim_s": mw(c, "libcosim"), "libcosim_over_fmpy": mw(c, "libcosim") / mw(c, "fmpy"),
+                "end_to_end_s": med([x["wall"] for x in self.d["e2e"][c]]),
+                "per_step_us": {
+                    "total": mw(c, "fmpy", "loop_cpu") / (n + 1) * 1e6,
+                    "plant_model": parts["plant model (RK4 + outputs)"] * 1e6,
+                    "controller_model": parts["controller model"] * 1e6,
+                    "glue": (parts["glue inside the plant doStep"] + parts["glue inside the controller doStep"]) * 1e6,
+                    "get_set": parts["fmi2Get/SetReal (4 calls)"] * 1e6,
+                    "master": parts["master's own Python"] * 1e6}}
+
+    def compare_summary(self, key: str) -> Optional[Dict[str, Any]]:
+        """Medians of one ``compare`` measurement (None if it did not run)."""
+        cm = self.d.get(key)
+        if not cm:
+            return None
+        out: Dict[str, Any] = {"wall_s": med([x["wall"] for x in cm]), "samples": len(cm),
+                               "maxrss_mb": med([x["maxrss_kib"] for x in cm]) * 1024 / 1e6,
+                               "args": cm[0].get("args", [])}
+        if all("runs_time" in x for x in cm):
+            out.update(runs=cm[0]["runs"], steps=cm[0]["steps"], processes=cm[0]["processes"],
+                       runs_s=med([x["runs_time"] for x in cm]), analysis_s=med([x["analysis"] for x in cm]))
+        return out
+
+    def largest_spread(self) -> Optional[float]:
+        """The largest (max - min) / median of the repeats of a whole run (None for one repeat)."""
+        if self.repeat < 2:
+            return None
+        spreads = [(max(xs) - min(xs)) / med(xs) for c in self.C for mode in ("inproc", "fmpy", "floor", "libcosim")
+                   for xs in [self.s(c, mode)]]
+        return max(spreads)
+
+    def target_values(self) -> List[Dict[str, Any]]:
+        """The targets (as ``targets``) as data: what, the limit, the values, whether met."""
+        C, mw = self.C, self.mw
+
+        def target(what: str, relation: str, limit: float, unit: str, values: Dict[str, float]) -> Dict[str, Any]:
+            ok = all((v <= limit if relation == "<=" else v >= limit if relation == ">=" else abs(v - 1.0) <= limit)
+                     for v in values.values())
+            return {"what": what, "relation": relation, "limit": limit, "unit": unit, "values": values, "met": ok}
+        out = []
+        if "proposed" in C:
+            out.append(target("Scenario 1 through the FMUs, proposed", "<=", TARGET_WALL, "s",
+                              {"proposed": mw("proposed", "fmpy")}))
+        out.append(target("FMI adds / call floor", "<=", TARGET_FMI_OVER_FLOOR, "x",
+                          {c: self.fmi_adds(c) / mw(c, "floor", "loop") for c in C}))
+        out.append(target("fmpy faster than libcosim by", ">=", TARGET_LIBCOSIM_RATIO, "x",
+                          {c: mw(c, "libcosim") / mw(c, "fmpy") for c in C}))
+        cm = self.compare_summary("compare_paper") or self.compare_summary("compare")
+        if cm:
+            out.append(target("`" + " ".join(["python -m runner compare", *cm["args"]]) + "`", "<=",
+                              TARGET_COMPARE, "s", {"compare": cm["wall_s"]}))
+        out.append(target("peak memory of one run", "<=", TARGET_PEAK_BYTES / 1e6, "MB",
+                          {"fmpy": self.d["memory"]["fmpy"]["maxrss_kib"] * 1024 / 1e6}))
+        lin = self.per_step_loop()
+        longer = [f for f in lin if f != "1"]
+        out.append(target(f"cost per step at {', '.join(f'{f}x' for f in longer)} the duration / 1x", "within",
+                          LINEAR_TOLERANCE, "", {f"{f}x": lin[f] / lin["1"] for f in longer}))
+        return out
+
     # -- the sections ---------------------------------------------------------------------------
 
     def head(self) -> List[str]:
@@ -951,8 +1062,8 @@ class Report:
               f"end {'/'.join(f'{x:.2f}' for x in d['load_end'])} (the suite itself adds about 1)",
               f"- CPU time of other processes during the suite: {busy:.2f} CPUs on average "
               f"(the suite: {cpu['mine_cpus']:.2f}; steal {cpu['steal_cpus']:.2f})", ""]
-        noisy = [name for name, s in self.sections.items() if s["other_cpus"] > 0.25]
-        if busy > 0.25 or d["load_start"][0] > 0.5 * (m["logical_cpus"] or 1) or noisy:
+        noisy = self.noisy_sections()
+        if self.busy():
             L += [f"> **WARNING: the machine was busy.** Other processes used {busy:.2f} of "
                   f"{m['logical_cpus']} CPUs on average (load {d['load_start'][0]:.2f} at the start)"
                   + ("; most in: " + ", ".join(f"{x} ({self.sections[x]['other_cpus']:.2f})" for x in noisy)
@@ -982,10 +1093,13 @@ class Report:
                      f"| {ratio:.2f} x (stepping only: {mw(c, 'libcosim', 'loop') / mw(c, 'fmpy', 'loop'):.2f} x; "
                      f"stepping CPU time: {mw(c, 'libcosim', 'loop_cpu') / mw(c, 'fmpy', 'loop_cpu'):.2f} x) "
                      f"| {verdict(ratio >= TARGET_LIBCOSIM_RATIO)} |")
-        if d.get("compare"):
-            cw = med([x["wall"] for x in d["compare"]])
-            L.append(f"| `python -m runner compare` (6 runs) <= {TARGET_COMPARE:g} s "
-                     f"| {cw:.1f} s (median of {len(d['compare'])}) | {verdict(cw <= TARGET_COMPARE)} |")
+        for key in ("compare_paper", "compare"):
+            cm = self.compare_summary(key)
+            if cm:
+                runs = f"{cm['runs']} runs" if "runs" in cm else "runs"
+                cmd = " ".join(["python -m runner compare", *cm["args"]])
+                L.append(f"| `{cmd}` ({runs}) <= {TARGET_COMPARE:g} s | {cm['wall_s']:.1f} s (median of "
+                         f"{cm['samples']}) | {verdict(cm['wall_s'] <= TARGET_COMPARE)} |")
         mem = d["memory"]["fmpy"]["maxrss_kib"] * 1024
         L.append(f"| peak memory of one run <= 200 MB | {mem / 1e6:.0f} MB peak RSS "
                  f"(fmpy, proposed, child process) | {verdict(mem <= TARGET_PEAK_BYTES)} |")
@@ -1103,21 +1217,24 @@ class Report:
             _urow("floor controller FMU: fmi2SetReal + fmi2GetReal",
                   [ps[c]["floor_ctrl"]["set"] + ps[c]["floor_ctrl"]["get"] for c in C])]
 
+    def time_parts(self, c: str) -> Dict[str, float]:
+        """The fmpy loop's CPU time per step (s) of controller ``c``, split into its parts."""
+        n, ps = self.n, self.d["per_step"]
+        p, q, ip = ps[c]["plant"], ps[c]["ctrl"], ps[c]["inproc"]
+        k = n / (n + 1)
+        return {"plant model (RK4 + outputs)": (ip["plant_step"] + ip["plant_outputs"]) * k,
+                "controller model": ip["controller_step"],
+                "glue inside the plant doStep": (p["step"] - ip["plant_step"] - ip["plant_outputs"]) * k,
+                "glue inside the controller doStep": q["step"] - ip["controller_step"],
+                "fmi2Get/SetReal (4 calls)": p["get"] + (p["set"]) * k + q["set"] + q["get"],
+                "master's own Python": self.master_own(c)}
+
     def where_the_time_goes(self) -> List[str]:
         """The fmpy loop's CPU time per step split into model, glue, get/set and master."""
         C, n, ps = self.C, self.n, self.d["per_step"]
         L = ["## Where the time goes (fmpy co-simulation loop, per step)", ""]
         L += _table_head("part", C)
-        parts: Dict[str, Dict[str, float]] = {c: {} for c in C}
-        for c in C:
-            p, q, ip = ps[c]["plant"], ps[c]["ctrl"], ps[c]["inproc"]
-            k = n / (n + 1)
-            parts[c]["plant model (RK4 + outputs)"] = (ip["plant_step"] + ip["plant_outputs"]) * k
-            parts[c]["controller model"] = ip["controller_step"]
-            parts[c]["glue inside the plant doStep"] = (p["step"] - ip["plant_step"] - ip["plant_outputs"]) * k
-            parts[c]["glue inside the controller doStep"] = q["step"] - ip["controller_step"]
-            parts[c]["fmi2Get/SetReal (4 calls)"] = p["get"] + (p["set"]) * k + q["set"] + q["get"]
-            parts[c]["master's own Python"] = self.master_own(c)
+        parts = {c: self.time_parts(c) for c in C}
         tot = {c: self.mw(c, "fmpy", "loop_cpu") / (n + 1) for c in C}
         for label in parts[C[0]]:
             L.append(_row(label, [f"{parts[c][label] * 1e6:.1f} ({parts[c][label] / tot[c]:.0%})" for c in C]))
@@ -1181,11 +1298,16 @@ class Report:
         return L
 
     def compare(self) -> List[str]:
-        """``python -m runner compare``: its wall time split by its summary line (if it ran)."""
-        cm = self.d.get("compare")
+        """Both ``python -m runner compare`` measurements (if they ran)."""
+        return self.compare_section("compare_paper") + self.compare_section("compare")
+
+    def compare_section(self, key: str) -> List[str]:
+        """One ``compare`` measurement: its wall time split by its summary line."""
+        cm = self.d.get(key)
         if not cm:
             return []
-        L = [f"## `python -m runner compare` (median of {len(cm)})", ""]
+        cmd = " ".join(["python -m runner compare", *cm[0].get("args", [])])
+        L = [f"## `{cmd}` (median of {len(cm)})", ""]
         if all("runs_time" in x for x in cm):
             w, rt, an, su = (med([x[k] for x in cm]) for k in ("wall", "runs_time", "analysis", "startup"))
             L += ["| part | seconds | share |", "|---|---|---|",
@@ -1253,13 +1375,24 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap.add_argument("--controller", action="append", choices=CONTROLLERS, default=None,
                     help="only this controller (repeatable; default all three)")
     ap.add_argument("--no-compare", action="store_true", help="skip `python -m runner compare`")
+    ap.add_argument("--from-json", type=Path, default=None, metavar="FILE",
+                    help="measure nothing: write the report and the summary again from the raw samples of "
+                         "an earlier run's JSON (after a change of this script's report)")
     args = ap.parse_args(argv)
     if args.repeat < 1:
         ap.error("--repeat must be >= 1")
-    suite = Suite(args)
-    text = suite.run()
+    if args.from_json is not None:
+        data = json.loads(args.from_json.read_text(encoding="utf-8"))
+        rep = Report(data, data["sections"], data["repeat"], 1 if data["quick"] else max(1, min(data["repeat"], 3)),
+                     data["controllers"])
+        data["summary"] = rep.summary()
+        text = rep.text()
+    else:
+        suite = Suite(args)
+        text = suite.run()
+        data = suite.data
     write_atomic(args.out, text + "\n")
-    write_atomic(args.out.with_suffix(".json"), json.dumps(suite.data, indent=1, default=str) + "\n")
+    write_atomic(args.out.with_suffix(".json"), json.dumps(data, indent=1, default=str) + "\n")
     print(text)
     log(f"wrote {args.out} and {args.out.with_suffix('.json')}")
     return 0

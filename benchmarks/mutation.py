@@ -19,7 +19,13 @@ mutated copy is the one the tests import. The pytest plugin ``benchmarks/mutmut_
 mutant early.
 
 The result, per module (killed / total, %), is printed and written to ``results/mutation.json``
-(every mutant's status, the surviving mutants' diffs) and ``benchmarks/results/mutation.md``.
+(every mutant's status, the surviving mutants' diffs) and ``benchmarks/results/mutation.md``,
+and merged into the committed score file ``benchmarks/results/mutation.json``: one entry per
+module (killed, total, survived, no tests, timeout, not checked, score, commit, date, wall time
+of the run that measured it). A run replaces the entries of the modules it ran and keeps the
+others, so ``--modules plant`` updates plant alone; the README's mutation table is generated from
+that file (``python -m runner readme``). ``--merge FILE`` folds the modules of a run report
+written earlier (a ``results/mutation.json``, also from another checkout) into it without running.
 A timed-out mutant counts as killed (the tests did not pass); "no tests" counts as survived.
 ``--modules`` limits the run to some modules (the report covers them and every module that kept
 verdicts from an earlier run; "not checked" counts mutants without a verdict).
@@ -47,6 +53,8 @@ from typing import Dict, List, Optional, Sequence
 
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / "build" / "mutation"
+#: The committed per-module scores, merged over runs.
+SCORES = ROOT / "benchmarks" / "results" / "mutation.json"
 CORE = "fmu_src/auvtf"
 STAGED = ("fmu_src/auvtf", "runner", "tests", "pyproject.toml", "benchmarks/mutmut_fast_first.py")
 MODULES = ("so3", "plant", "transverse", "it2fls", "proposed", "comparison", "scenario",
@@ -220,6 +228,43 @@ def markdown(res: dict) -> str:
     return "\n".join(out) + "\n"
 
 
+def score_entries(res: dict) -> Dict[str, dict]:
+    """The score-file entries of a run report (``report``): the modules the run ran, not those
+    that kept verdicts of an earlier run (``--resume``)."""
+    source = res["source"]
+    commit = source.rsplit(" ", 1)[-1] if source.startswith(("HEAD ", "working tree at ")) else None
+    out = {}
+    for r in res["modules"]:
+        if r["module"] not in res["run_modules"]:
+            continue
+        st = r["statuses"]
+        out[r["module"]] = {
+            "killed": r["killed"], "total": r["total"], "score": r["score"],
+            "survived": st.get("survived", 0), "no_tests": st.get("no tests", 0),
+            "timeout": st.get("timeout", 0), "not_checked": st.get("not checked", 0),
+            "commit": commit, "source": source, "date": res["date"], "run_wall_s": res["wall_seconds"],
+            "run_modules": list(res["run_modules"])}
+    return out
+
+
+def merge_scores(path: Path, entries: Dict[str, dict]) -> dict:
+    """``entries`` merged into the score file at ``path`` (the other modules' entries kept), written
+    back atomically; returns the file's new content."""
+    doc = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    modules = dict(doc.get("modules", {}))
+    modules.update(entries)
+    order = {m: i for i, m in enumerate(MODULES)}
+    doc = {"about": "mutation scores of fmu_src/auvtf per module, each from the last run of "
+                    "benchmarks/mutation.py that ran it (merged by that script; null: not recorded)",
+           "target": TARGET, "target_modules": list(TARGET_MODULES),
+           "modules": dict(sorted(modules.items(), key=lambda kv: order.get(kv[0], len(order))))}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return doc
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--modules", nargs="+", choices=MODULES, default=list(MODULES),
@@ -228,11 +273,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--worktree", action="store_true", help="stage the working tree's tracked files, not HEAD")
     ap.add_argument("--resume", action="store_true",
                     help="keep build/mutation and mutmut's cached verdicts (does not see changed tests)")
-    ap.add_argument("--report-only", action="store_true", help="only report the last run in build/mutation")
+    ap.add_argument("--report-only", action="store_true",
+                    help="only report the last run in build/mutation (the score file is not changed)")
+    ap.add_argument("--merge", type=Path, default=None, metavar="FILE",
+                    help="run nothing: merge the modules of a run report (results/mutation.json) into "
+                         "benchmarks/results/mutation.json")
     args = ap.parse_args(argv)
-    source = "working tree" if args.worktree else "HEAD " + subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"], check=True, capture_output=True,
-        text=True).stdout.strip()
+    if args.merge is not None:
+        doc = merge_scores(SCORES, score_entries(json.loads(args.merge.read_text(encoding="utf-8"))))
+        print(f"mutation: {SCORES.relative_to(ROOT)}: " + ", ".join(
+            f"{m} {e['killed']}/{e['total']}" for m, e in doc["modules"].items()))
+        return 0
+    head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"], check=True,
+                          capture_output=True, text=True).stdout.strip()
+    source = f"working tree at {head}" if args.worktree else f"HEAD {head}"
     seconds = 0.0
     if not args.report_only:
         if not (args.resume and WORK.exists()):
@@ -251,6 +305,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     (ROOT / "results" / "mutation.json").write_text(json.dumps(res, indent=1) + "\n", encoding="utf-8")
     (ROOT / "benchmarks" / "results").mkdir(parents=True, exist_ok=True)
     (ROOT / "benchmarks" / "results" / "mutation.md").write_text(text, encoding="utf-8")
+    if not args.report_only:
+        merge_scores(SCORES, score_entries(res))
     print(text)
     below = [r["module"] for r in res["modules"] if r["target"] and r["score"] < TARGET]
     if below:

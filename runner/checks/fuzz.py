@@ -1010,9 +1010,10 @@ def format_reports(reports: Sequence[FmuReport], seed: int) -> List[str]:
     return lines
 
 
-def report_json(reports: Sequence[FmuReport], seed: int, cases: int) -> Dict[str, Any]:
-    """The report as a JSON document."""
-    return {"seed": seed, "cases_per_fmu": cases,
+def report_json(reports: Sequence[FmuReport], seed: int, cases: int,
+                run: Optional[Mapping[str, Any]] = None) -> Dict[str, Any]:
+    """The report as a JSON document; ``run``: how the campaign ran (jobs, wall time, date)."""
+    return {"seed": seed, "cases_per_fmu": cases, **(run or {}),
             "fmus": {r.model: {"counts": r.counts, "anomalies": r.anomalies, "crashes": r.crashes,
                                "findings": r.findings, "wall_seconds": r.wall_seconds,
                                "case_seconds": r.case_seconds} for r in reports}}
@@ -1064,11 +1065,13 @@ def command(args: argparse.Namespace) -> int:
     except Interrupted as exc:
         _keep_partial_report(exc, args)
         raise
+    wall, jobs = time.perf_counter() - t0, args.jobs or os.cpu_count()
     lines = format_reports(reports, args.seed)
-    lines.append(f"  wall time {time.perf_counter() - t0:.1f} s ({args.cases} cases per FMU, "
-                 f"{args.jobs or os.cpu_count()} jobs)")
+    lines.append(f"  wall time {wall:.1f} s ({args.cases} cases per FMU, {jobs} jobs)")
     if args.json:
-        text = json.dumps(report_json(reports, args.seed, args.cases), indent=2) + "\n"
+        run = {"jobs": jobs, "batch": args.batch, "wall_seconds": wall,
+               "finished_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        text = json.dumps(report_json(reports, args.seed, args.cases, run), indent=2) + "\n"
         write_files({Path(args.json): lambda f: f.write(text)}, before_commit=interrupt.commit)
     else:
         interrupt.commit()
