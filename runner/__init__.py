@@ -6,6 +6,9 @@ importing only those below it (``tests/test_architecture.py`` holds the code to 
 - ``runner.cli``: the command line; uses every package, and nothing imports it but
   ``runner.__main__`` (the entry point, which installs the SIGINT handler of
   ``runner.common.interrupt`` before it imports the command line).
+- ``runner.campaign``: many co-simulations on Dask (campaign files, draws, the engine, the
+  results table, the report); uses ``runner.study`` (metrics, figure conventions), ``runner.cosim``
+  and ``runner.common``, never ``runner.checks``.
 - ``runner.study`` (compare, metrics, plots, report, actuator floor, README tables) and
   ``runner.checks`` (validate against references, fuzz the FMUs): each uses ``runner.cosim``,
   neither uses the other.

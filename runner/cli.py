@@ -8,6 +8,7 @@
     validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
     readme [--results DIR] [--readme FILE] [--check]
     fuzz [--cases N] [--seed S] [--fmu NAME ...] [--jobs J] [--batch B] [--json FILE]
+    campaign FILE [--scheduler ADDRESS] [--workers N] [--out DIR]   (runner.campaign)
 
 Exit status: 0 success, 2 user error (``UsageError``: one line ``error: ...`` on stderr, no
 traceback), 1 simulation or build failure (``run`` keeps the rows computed before an FMU error
@@ -527,6 +528,17 @@ def _cmd_fuzz(args: argparse.Namespace) -> int:
     return command(args)
 
 
+def _setup_campaign(p: argparse.ArgumentParser) -> None:
+    from .campaign.command import setup_parser
+    setup_parser(p)
+    _add_fmu_options(p)
+
+
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from .campaign.command import command
+    return command(args)
+
+
 COMMANDS: Dict[str, Command] = {
     "build": Command("build the FMUs (only those whose sources changed)", _setup_build, _cmd_build),
     "run": Command("run one co-simulation and write its CSV and JSON", _setup_run, _cmd_run),
@@ -541,6 +553,8 @@ COMMANDS: Dict[str, Command] = {
                       _setup_readme, _cmd_readme),
     "fuzz": Command("drive every FMU with randomized inputs and call sequences; count host crashes, "
                     "non-finite outputs, non-finite inputs accepted", _setup_fuzz, _cmd_fuzz),
+    "campaign": Command("many co-simulations of one scenario (Monte Carlo draws, grids) on Dask: table, "
+                        "report, replay commands", _setup_campaign, _cmd_campaign),
 }
 
 

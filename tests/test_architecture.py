@@ -2,7 +2,8 @@
 
 Every ``import`` counts, also those inside functions (lazy imports are still arrows). The layers
 (``runner/__init__.py``): ``runner.common`` at the bottom, then ``runner.cosim``, then
-``runner.study`` and ``runner.checks`` side by side, then ``runner.cli``, which only
+``runner.study`` and ``runner.checks`` side by side, then ``runner.campaign`` (on top of
+``runner.study``), then ``runner.cli``, which only
 ``runner.__main__`` imports. ``studies/`` may use the runner but not its command line, and the
 core (``fmu_src``) uses neither.
 """
@@ -21,9 +22,10 @@ ALLOWED: Dict[str, Set[str]] = {
     "cosim": {"common"},
     "study": {"common", "cosim"},
     "checks": {"common", "cosim"},
-    "cli": {"common", "cosim", "study", "checks"},
+    "campaign": {"common", "cosim", "study"},
+    "cli": {"common", "cosim", "study", "checks", "campaign"},
     "main": {"cli", "common"},        # common: the SIGINT handler, installed before the imports
-    "studies": {"common", "cosim", "study", "checks"},
+    "studies": {"common", "cosim", "study", "checks", "campaign"},
 }
 
 Graph = Dict[str, Set[str]]

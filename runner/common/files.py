@@ -2,8 +2,9 @@
 directory is left behind.
 
 ``write_files({path: writer})`` writes each file to a temporary file beside it (``.<name>.<pid>.
-<random>.tmp``), flushed and fsynced, and renames them over the final names (``os.replace``) only
-once all are complete. Before the renames it calls ``before_commit`` (the command's point of no
+<random>.tmp``; ``writer`` is a callable given the text file, or ``bytes`` written as they are),
+flushed and fsynced, and renames them over the final names (``os.replace``) only once all are
+complete. Before the renames it calls ``before_commit`` (the command's point of no
 return, ``runner.common.interrupt.commit``): if that raises, or anything fails before, every
 temporary file is removed, no final file is touched, and the directories ``write_files``
 created are removed again.
@@ -31,15 +32,16 @@ from . import interrupt
 
 
 class AtomicFile:
-    """A temporary file beside ``path``; ``commit()`` renames it over ``path``, ``discard()``
-    removes it."""
+    """A temporary file beside ``path`` (text, or bytes if ``binary``); ``commit()`` renames it
+    over ``path``, ``discard()`` removes it."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, binary: bool = False) -> None:
         self.path = path
         # os.open with 0o666 (not mkstemp's 0o600): the final file gets the usual umask mode.
         self.tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
         fd = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-        self.file = os.fdopen(fd, "w", encoding="utf-8", newline="\n")
+        self.file: Any = (os.fdopen(fd, "wb") if binary else
+                          os.fdopen(fd, "w", encoding="utf-8", newline="\n"))
 
     def finish(self) -> None:
         """Flush the data to disk (before any rename)."""
@@ -139,7 +141,8 @@ def write_group(before_commit: Optional[Callable[[], None]] = None) -> Iterator[
 
 
 def write_files(contents: Mapping[Path, Any], before_commit: Optional[Callable[[], None]] = None) -> None:
-    """Write several files atomically: ``contents`` maps path -> writer(file) callable.
+    """Write several files atomically: ``contents`` maps path -> writer(file) callable, or
+    path -> ``bytes`` (written in binary mode).
 
     All temporary files are completed before ``before_commit()`` and then the first rename; on
     any error every temporary file is removed, no final file is touched and the directories
@@ -150,9 +153,12 @@ def write_files(contents: Mapping[Path, Any], before_commit: Optional[Callable[[
     try:
         for path, writer in contents.items():
             created += make_dirs(Path(path).parent)
-            af = AtomicFile(Path(path))
+            af = AtomicFile(Path(path), binary=isinstance(writer, bytes))
             pending.append(af)
-            writer(af.file)
+            if isinstance(writer, bytes):
+                af.file.write(writer)
+            else:
+                writer(af.file)
             af.finish()
             interrupt.event(f"wrote {af.path.name}")
         if _GROUPS:

@@ -1,0 +1,47 @@
+"""The default local cluster, in a process of its own: ``python -m runner.campaign.cluster N``.
+
+It starts ``LocalCluster(n_workers=N, threads_per_worker=1, processes=True, host="127.0.0.1",
+dashboard_address="127.0.0.1:0")``, writes one JSON line with the scheduler's address to stdout,
+and keeps the cluster until its stdin reaches end of file (the campaign closed the pipe, or
+died), then closes it and exits.
+
+Why a process of its own, in its own session (``Engine.local`` starts it so): a terminal's Ctrl-C
+goes to the whole foreground process group; worker processes in it would each die with a
+KeyboardInterrupt traceback in the middle of a run. Here only the campaign gets the interrupt,
+cancels its runs and closes the cluster; and a campaign killed outright still closes its cluster
+(end of file on the pipe). This process loads no FMU (its workers do) and leaves with
+``os._exit`` after closing the cluster.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import signal
+import sys
+from typing import NoReturn, Optional, Sequence
+
+
+def main(argv: Optional[Sequence[str]] = None) -> NoReturn:
+    args = list(sys.argv[1:] if argv is None else argv)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    workers = int(args[0])
+    from distributed import LocalCluster
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
+    sys.stdout.write(json.dumps({"scheduler": cluster.scheduler_address, "pid": os.getpid()}) + "\n")
+    sys.stdout.flush()
+    try:
+        while sys.stdin.buffer.read(1 << 16):
+            pass
+    finally:
+        try:
+            cluster.close(timeout=20)
+        finally:
+            os._exit(0)
+
+
+if __name__ == "__main__":
+    main()
