@@ -1,4 +1,11 @@
-"""Shared helpers of the gain studies: one closed-loop run -> metrics, the constraints, a pool.
+"""Shared helpers of the gain studies: one closed-loop run -> metrics, the constraints, the runner.
+
+Runs go through the FMUs on the campaign engine (``runner.campaign.engine``, the engine of
+``python -m runner campaign``): ``Runner`` starts a local Dask cluster, ships the FMUs to its
+workers and runs each job as one co-simulation with the runner's master, which is bit for bit
+the in-process ``auvtf.closed_loop.simulate`` (``tests/test_closed_loop_fmu.py``;
+``tests/test_campaign_studies.py`` checks it for the studies' jobs); the metrics below are
+computed from the returned columns.
 
 Metrics of a run (docs/model.md, "The metrics") come from the PLANT's state, not from the
 controller's ``err_*`` outputs (with the delay predictor on, those describe the predicted state):
@@ -28,7 +35,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
-import os
 import sys
 import time
 from pathlib import Path
@@ -158,9 +164,17 @@ def metrics_of(columns: Mapping[str, List[float]], number: int, torque_limit: fl
     return m
 
 
+def _failed(message: str) -> Dict[str, Any]:
+    """The metrics of a run that blew up (inside the models, or an FMU rejected a step)."""
+    return dict(finite=False, diverged=True, sat=math.nan, ise=math.nan, itse=math.nan, ce=math.nan,
+                ss_mean=math.nan, ss_max=math.nan, win_max=math.nan, peak_cmd=math.nan,
+                alpha_step=math.nan, rate_max=math.nan, error=message)
+
+
 def run_one(job: Sequence[Any]) -> Dict[str, Any]:
     """job = (controller, scenario number, controller params, torque limit or None[, algorithm]);
-    the algorithm defaults to Gauss-Seidel."""
+    the algorithm defaults to Gauss-Seidel. In process (``auvtf.closed_loop.simulate``): the
+    reference the engine's runs are checked against."""
     controller, number, params, torque_limit = job[:4]
     algorithm = job[4] if len(job) > 4 else "gauss-seidel"
     s = scenario(number, torque_limit)
@@ -170,9 +184,7 @@ def run_one(job: Sequence[Any]) -> Dict[str, Any]:
             cols = closed_loop.simulate(s, controller, dict(params), {}, algorithm=algorithm)
             m = metrics_of(cols, number, s.torque_limit)
     except (ArithmeticError, ValueError) as exc:   # blow-up inside the models
-        m = dict(finite=False, diverged=True, sat=math.nan, ise=math.nan, itse=math.nan, ce=math.nan,
-                 ss_mean=math.nan, ss_max=math.nan, win_max=math.nan, peak_cmd=math.nan,
-                 alpha_step=math.nan, rate_max=math.nan, error=repr(exc))
+        m = _failed(repr(exc))
     m["wall"] = time.perf_counter() - t0
     return m
 
@@ -183,17 +195,50 @@ def meets_constraints(m: Mapping[str, Any], eps: float) -> bool:
     return bool(m["finite"] and not m["diverged"] and m["win_max"] <= 2.0 * abs(eps) + ERR_MARGIN)
 
 
-def _worker_init() -> None:
-    # Keep each worker single-threaded (numpy is only used for the metrics).
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+def job_key(job: Sequence[Any]) -> Tuple:
+    """What identifies a job (identical jobs are run once)."""
+    controller, number, params, limit = job[:4]
+    algorithm = job[4] if len(job) > 4 else "gauss-seidel"
+    return (controller, number, tuple(sorted((k, float(v) if isinstance(v, float) else v)
+                                             for k, v in params.items())), limit, algorithm)
+
+
+def job_task(job: Sequence[Any]) -> Any:
+    """The engine's task of a job (a content key, the scenario, the gains; columns returned)."""
+    import hashlib
+
+    from runner.campaign.engine import RunTask
+    controller, number, params, torque_limit = job[:4]
+    algorithm = job[4] if len(job) > 4 else "gauss-seidel"
+    key = hashlib.sha256(repr(job_key(job)).encode("utf-8")).hexdigest()
+    return RunTask(key, scenario(number, torque_limit), controller, dict(params), {}, algorithm, columns=True)
+
+
+def measure(job: Sequence[Any], outcome: Mapping[str, Any]) -> Dict[str, Any]:
+    """The study's metrics of a job from the engine's outcome (the run's columns)."""
+    number, torque_limit = job[1], job[3]
+    if outcome.get("status") != "ok":
+        m = _failed(str(outcome.get("message", "")))
+    else:
+        cols = {name: outcome["data"][:, i] for i, name in enumerate(outcome["names"])}
+        with np.errstate(all="ignore"):
+            m = metrics_of(cols, number, scenario(number, torque_limit).torque_limit)
+    m["wall"] = float(outcome.get("task_time") or 0.0)
+    return m
 
 
 class Runner:
-    """A Pool(2) that evaluates jobs, prints progress and memoizes identical jobs."""
+    """The campaign engine with ``processes`` workers: evaluates jobs, prints progress and
+    memoizes identical jobs."""
 
     def __init__(self, processes: int = 2) -> None:
-        import multiprocessing as mp
-        self._pool = mp.Pool(processes, initializer=_worker_init)
+        from auvtf.registry import CONTROLLERS
+        from runner.campaign.engine import Engine
+        from runner.cosim.fmus import build_fmus, default_fmu_dir
+        from runner.cosim.master import PLANT_MODEL
+        build_fmus(default_fmu_dir(), log=None)
+        self._engine = Engine.local(processes)
+        self._engine.ship(default_fmu_dir(), [PLANT_MODEL] + [c.fmu_name for c in CONTROLLERS.values()])
         self._cache: Dict[Tuple, Dict[str, Any]] = {}
         self.runs = 0
         self.cpu = 0.0
@@ -201,10 +246,7 @@ class Runner:
 
     @staticmethod
     def key(job) -> Tuple:
-        controller, number, params, limit = job[:4]
-        algorithm = job[4] if len(job) > 4 else "gauss-seidel"
-        return (controller, number, tuple(sorted((k, float(v) if isinstance(v, float) else v)
-                                                 for k, v in params.items())), limit, algorithm)
+        return job_key(job)
 
     def map(self, jobs: Sequence, label: str = "") -> List[Dict[str, Any]]:
         todo, queued = [], set()
@@ -217,18 +259,27 @@ class Runner:
         if n:
             print(f"[{label}] {n} runs ({len(jobs) - n} cached) ...", flush=True)
         t0 = time.perf_counter()
-        for i, (j, m) in enumerate(zip(todo, self._pool.imap(run_one, todo, chunksize=1)), 1):
+        tasks = [job_task(j) for j in todo]
+        outcomes: Dict[str, Mapping[str, Any]] = {}
+
+        def arrived(task: Any, outcome: Mapping[str, Any]) -> None:
+            outcomes[task.key] = outcome
+            i = len(outcomes)
+            if i % 20 == 0 or i == n:
+                print(f"[{label}] {i}/{n} done, {time.perf_counter() - t0:.0f} s "
+                      f"(total {self.runs + i} runs, {time.perf_counter() - self.t0:.0f} s)", flush=True)
+
+        if tasks:
+            self._engine.run(tasks, arrived)
+        for j, t in zip(todo, tasks):
+            m = measure(j, outcomes[t.key])
             self._cache[self.key(j)] = m
             self.runs += 1
             self.cpu += m["wall"]
-            if i % 20 == 0 or i == n:
-                print(f"[{label}] {i}/{n} done, {time.perf_counter() - t0:.0f} s "
-                      f"(total {self.runs} runs, {time.perf_counter() - self.t0:.0f} s)", flush=True)
         return [self._cache[self.key(j)] for j in jobs]
 
     def close(self) -> None:
-        self._pool.close()
-        self._pool.join()
+        self._engine.close()
 
 
 def write_csv(path: Path, rows: Iterable[Mapping[str, Any]], fields: Optional[Sequence[str]] = None) -> None:

@@ -2,6 +2,9 @@
 
     python studies/eps_tradeoff.py      # alone: takes the chosen proposed gains from
                                         # studies/results/sweep_proposed.csv (run gain_sweep.py first)
+    python studies/eps_tradeoff.py --eps 0.05 0.1 --substeps 1 --results /tmp/eps   # a small run
+
+Runs on the campaign engine (``common.Runner``: a local Dask cluster, through the FMUs).
 
 Writes ``studies/results/eps_tradeoff.csv`` (every run) and ``eps_tradeoff.png``.
 
@@ -178,9 +181,21 @@ def plot(rows) -> None:
     plt.close(fig)
 
 
-def main() -> None:
+def main(argv: Optional[List[str]] = None) -> None:
+    import argparse
+    global EPS_VALUES, SUBSTEPS, RESULTS
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--eps", type=float, nargs="+", default=None, metavar="E", help=f"eps values (default {EPS_VALUES})")
+    ap.add_argument("--substeps", type=int, nargs="+", default=None, metavar="N",
+                    help=f"substeps values (default {SUBSTEPS})")
+    ap.add_argument("--results", default=None, metavar="DIR", help="write the files there (default studies/results)")
+    ap.add_argument("--workers", type=int, default=2, metavar="N", help="engine workers (default 2)")
+    args = ap.parse_args(argv)
+    EPS_VALUES = tuple(args.eps) if args.eps else EPS_VALUES
+    SUBSTEPS = tuple(args.substeps) if args.substeps else SUBSTEPS
+    RESULTS = Path(args.results) if args.results else RESULTS
     chosen = chosen_from_results()
-    runner = Runner(2)
+    runner = Runner(args.workers)
     try:
         run(runner, chosen)
     finally:

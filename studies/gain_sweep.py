@@ -2,8 +2,10 @@
 
     python studies/gain_sweep.py            # the sweep, the evidence, the k1 diagnosis and the eps study
     python studies/gain_sweep.py --no-eps   # without the eps study (studies/eps_tradeoff.py)
+    python studies/gain_sweep.py --quick --results /tmp/sweep   # a small run of the pipeline
 
-Regenerates ``studies/results/*``. The same procedure, criterion and effort for every controller
+Regenerates ``studies/results/*``. Runs on the campaign engine (``common.Runner``: a local Dask
+cluster, every run through the FMUs; bit for bit the in-process closed loop). The same procedure, criterion and effort for every controller
 (see studies/README.md for the reasoning):
 
 Metrics come from the plant's state (common.py): e = angle(R_d^T R).
@@ -635,7 +637,7 @@ def _report_head(wall: float, runs: int, origin: str) -> List[str]:
             "is each controller's current code default. "
             f"Computed with the {origin}: outcomes near the stability margin change with "
             f"last-bit changes of the core's arithmetic (see studies/README.md). {runs} runs, {wall / 60:.1f} min "
-            "wall on Pool(2).\n"]
+            "wall on the campaign engine (2 Dask workers, through the FMUs).\n"]
 
 
 def _chosen_gains_section(studies: Mapping[str, Study], chosen) -> List[str]:
@@ -803,10 +805,32 @@ def final_metrics_rows(sets, coup) -> List[Dict[str, Any]]:
     return out
 
 
+def quick() -> None:
+    """``--quick``: the pipeline on a small problem (the proposed controller, a 2-point grid of one
+    sign, one secondary multiplier, a shortened robustness check; no evidence, margins, k1
+    diagnosis or report): it shows the sweep runs on the engine and writes its files' format; it
+    chooses nothing."""
+    global KIN_MULT, INNER_MULT, EPS_SIGNS, SECONDARY_MULT, ROBUST_FACTORS, ROBUST_SUBSTEPS, JOINT_DRAWS, NAMES
+    KIN_MULT, INNER_MULT, EPS_SIGNS, SECONDARY_MULT = (1.0, 1.4), (1.0,), ("rule",), (2.0,)
+    ROBUST_FACTORS, ROBUST_SUBSTEPS, JOINT_DRAWS = (1.2,), (2,), 1
+    for c in [c for c in CONTROLLERS if c != "proposed"]:
+        del CONTROLLERS[c]
+    NAMES = tuple(CONTROLLERS)
+
+
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--no-eps", action="store_true", help="skip the eps trade-off study")
+    ap.add_argument("--quick", action="store_true", help="a small run of the pipeline (see quick()); use --results")
+    ap.add_argument("--results", default=None, metavar="DIR", help="write the files there (default studies/results)")
     args = ap.parse_args(argv)
+    if args.results:
+        global RESULTS
+        RESULTS = Path(args.results)
+        import eps_tradeoff
+        eps_tradeoff.RESULTS = RESULTS
+    if args.quick:
+        quick()
     RESULTS.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     origin = provenance()
@@ -826,6 +850,12 @@ def main(argv: Sequence[str] | None = None) -> None:
                       + [f"p_{g}" for g in param_names(c) + ["delay_steps", "substeps", "fls_seed"]])
             print(f"== {c}: chosen {short(chosen[c]['params'])}, J = {chosen[c]['J']:.2f} "
                   f"({time.perf_counter() - t0:.0f} s)", flush=True)
+        if args.quick:
+            if not args.no_eps:
+                import eps_tradeoff
+                eps_tradeoff.EPS_VALUES, eps_tradeoff.SUBSTEPS = (0.05, 0.1), (1,)
+                eps_tradeoff.run(runner, chosen["proposed"]["params"])
+            return
         # The fixed seed of Theta(0) is part of the set; show the choice does not hinge on it.
         seeds = [dict(chosen["proposed"]["params"], fls_seed=s) for s in SEED_CHECK]
         seed_rows = studies["proposed"].evaluate([("seed", p) for p in seeds], "FLS seed check")
