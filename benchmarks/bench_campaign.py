@@ -1,0 +1,212 @@
+"""The campaign engine (issue 13): scaling over workers, per-task overhead, worker memory.
+
+    python benchmarks/bench_campaign.py [--repeat N] [--tasks N] [--out FILE]
+
+For Scenario 1 with the proposed controller (8000 steps, full 800 s), each repeat measures, in
+this order:
+
+- **bare run**: one co-simulation and its metrics in a plain process, exactly what a task does
+  (``master.simulate`` + ``compute_metrics``), the median of a few runs after a warm-up run;
+- **1 worker / 2 workers**: ``--tasks`` tasks per worker (identical runs under distinct keys) on a
+  local cluster of that many workers (``runner.campaign.engine.Engine.local``), from the first
+  submit to the last outcome collected; throughput = tasks / that wall time (cluster start and
+  FMU shipping are measured apart, once);
+- **overhead**: (wall time per task on 1 worker - bare run) / bare run: everything the engine adds
+  to a run (scheduling, transfer of the task and of its outcome, collection, running in a worker
+  thread); also split as wall per task - the task's own time measured inside the worker;
+- **memory**: every worker's resident set after the tasks and its peak (``ru_maxrss``).
+
+Scaling = 2-worker throughput / 1-worker throughput. Medians over the repeats (the configurations
+interleaved: bare, 1, 2, bare, 1, 2, ...). Targets: scaling >= 1.8, overhead <= 5 %, worker memory
+<= 300 MB. The load average before and after is recorded: on this 2-core machine the numbers are
+only meaningful with the load below ~1.5 (another job's CPU use takes directly from the second
+worker). Writes ``benchmarks/results/campaign.json`` (structure: ``summary`` and ``samples``, see
+``summary_of``) and prints a short markdown report. The FMUs are built by this script into a
+temporary directory (never ``build/fmu``).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import importlib.metadata as md
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Dict, List, Sequence
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+for _p in (ROOT / "fmu_src", ROOT):
+    if str(_p) not in sys.path:
+        sys.path.insert(0, str(_p))
+
+import build_fmu  # noqa: E402
+
+from runner.campaign.engine import Engine, RunTask  # noqa: E402
+from runner.cosim.master import PLANT_MODEL  # noqa: E402
+
+RESULTS = HERE / "results"
+CONTROLLER = "proposed"
+MODELS = (PLANT_MODEL, "TransverseFuzzyController")
+TARGET_SCALING = 1.8
+TARGET_OVERHEAD = 0.05
+TARGET_MEMORY_MB = 300.0
+
+BARE = """
+import json, sys, time
+sys.path[:0] = {paths!r}
+from auvtf.scenario import paper_scenario
+from runner.cosim import master
+from runner.study.metrics import compute_metrics
+sc = paper_scenario(1)
+times = []
+for i in range({n} + 1):
+    t0 = time.perf_counter()
+    r = master.simulate(sc, {controller!r}, fmu_dir={fmu_dir!r})
+    compute_metrics(r.columns, sc.torque_limit)
+    times.append(time.perf_counter() - t0)
+print(json.dumps(times[1:]))
+"""
+
+
+def bare_runs(fmu_dir: Path, n: int) -> List[float]:
+    """Seconds of ``n`` runs (+ metrics) in a fresh plain process, after one warm-up run."""
+    code = BARE.format(paths=[str(ROOT / "fmu_src"), str(ROOT)], n=n, controller=CONTROLLER, fmu_dir=str(fmu_dir))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def _tasks(n: int, tag: str) -> List[RunTask]:
+    from auvtf.scenario import paper_scenario
+    sc = paper_scenario(1)
+    return [RunTask(f"bench-{tag}-{i}", sc, CONTROLLER, {}, {}) for i in range(n)]
+
+
+def _worker_memory() -> Dict[str, float]:
+    import resource
+
+    import psutil
+    return {"rss_mb": psutil.Process().memory_info().rss / 1e6,
+            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3}
+
+
+def engine_batch(engine: Engine, n: int, tag: str) -> Dict[str, Any]:
+    """``n`` tasks on ``engine``: wall time from the submit to the last outcome, the tasks' own times."""
+    outcomes: List[Dict[str, Any]] = []
+    tasks = _tasks(n, tag)
+    t0 = time.perf_counter()
+    engine.run(tasks, lambda task, o: outcomes.append(o))
+    wall = time.perf_counter() - t0
+    bad = [o["message"] for o in outcomes if o["status"] != "ok"]
+    if bad:
+        raise RuntimeError(f"benchmark runs failed: {bad[:3]}")
+    return {"tasks": n, "wall_s": wall, "task_time_s": statistics.median(o["task_time"] for o in outcomes),
+            "throughput_runs_per_s": n / wall, "memory": list(engine.client.run(_worker_memory).values())}
+
+
+def start(workers: int, fmu_dir: Path) -> Dict[str, Any]:
+    t0 = time.perf_counter()
+    engine = Engine.local(workers)
+    t1 = time.perf_counter()
+    engine.ship(fmu_dir, MODELS)
+    engine_batch(engine, workers, f"warm{workers}")          # every worker loads the FMUs once
+    return {"engine": engine, "start_s": t1 - t0, "ship_s": time.perf_counter() - t1}
+
+
+def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
+    """The headline numbers (medians over the repeats) and whether each target is met."""
+    med = statistics.median
+    bare = [med(r["bare_s"]) for r in samples["repeats"]]
+    one = [r["one_worker"] for r in samples["repeats"]]
+    two = [r["two_workers"] for r in samples["repeats"]]
+    scaling = [b["throughput_runs_per_s"] / a["throughput_runs_per_s"] for a, b in zip(one, two)]
+    overhead = [(a["wall_s"] / a["tasks"] - t) / t for a, t in zip(one, bare)]
+    engine_only = [(a["wall_s"] / a["tasks"] - a["task_time_s"]) / a["task_time_s"] for a in one]
+    memory = [m for r in samples["repeats"] for key in ("one_worker", "two_workers") for m in r[key]["memory"]]
+    rss, peak = max(m["rss_mb"] for m in memory), max(m["peak_mb"] for m in memory)
+    return {
+        "bare_run_s": med(bare),
+        "throughput_1_worker_runs_per_s": med(a["throughput_runs_per_s"] for a in one),
+        "throughput_2_workers_runs_per_s": med(b["throughput_runs_per_s"] for b in two),
+        "scaling": med(scaling), "scaling_target": TARGET_SCALING, "scaling_met": med(scaling) >= TARGET_SCALING,
+        "overhead_fraction": med(overhead), "overhead_target": TARGET_OVERHEAD,
+        "overhead_met": med(overhead) <= TARGET_OVERHEAD,
+        "overhead_outside_task_fraction": med(engine_only),
+        "worker_rss_mb_max": rss, "worker_peak_mb_max": peak, "memory_target_mb": TARGET_MEMORY_MB,
+        "memory_met": peak <= TARGET_MEMORY_MB,
+        "cluster_start_s": samples["start"], "fmu_ship_s": samples["ship"],
+        "load_average_before": samples["load_before"], "load_average_after": samples["load_after"],
+        "repeats": len(samples["repeats"]), "tasks_per_worker": samples["tasks_per_worker"],
+    }
+
+
+def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
+    s = summary
+    ok = {True: "met", False: "NOT met"}
+    lines = [f"# Campaign engine benchmark ({machine['created_utc']})", "",
+             f"Scenario 1, {CONTROLLER}, 8000 steps per run; medians of {s['repeats']} repeats, "
+             f"{s['tasks_per_worker']} tasks per worker; {machine['cpu']}, Python {machine['python']}, "
+             f"dask {machine['dask']}; load average before {s['load_average_before']}, after {s['load_average_after']}.",
+             "", "| measure | value | target |", "|---|---|---|",
+             f"| bare run (simulate + metrics, plain process) | {s['bare_run_s']:.3f} s | |",
+             f"| throughput, 1 worker | {s['throughput_1_worker_runs_per_s']:.3f} runs/s | |",
+             f"| throughput, 2 workers | {s['throughput_2_workers_runs_per_s']:.3f} runs/s | |",
+             f"| scaling 2 vs 1 worker | {s['scaling']:.2f} x | >= {TARGET_SCALING} ({ok[s['scaling_met']]}) |",
+             f"| per-task overhead vs bare run | {100 * s['overhead_fraction']:.1f} % | <= {100 * TARGET_OVERHEAD:.0f} % "
+             f"({ok[s['overhead_met']]}) |",
+             f"| of it outside the task (scheduling, transfer, collection) | {100 * s['overhead_outside_task_fraction']:.1f} % | |",
+             f"| worker memory, resident / peak (max over workers) | {s['worker_rss_mb_max']:.0f} / "
+             f"{s['worker_peak_mb_max']:.0f} MB | <= {TARGET_MEMORY_MB:.0f} MB ({ok[s['memory_met']]}) |",
+             f"| cluster start / FMU shipping (once) | {s['cluster_start_s']:.1f} s / {s['fmu_ship_s']:.2f} s | |"]
+    return "\n".join(lines) + "\n"
+
+
+def measure(repeat: int, tasks: int, fmu_dir: Path) -> Dict[str, Any]:
+    samples: Dict[str, Any] = {"load_before": [round(x, 2) for x in os.getloadavg()], "repeats": [],
+                               "tasks_per_worker": tasks}
+    one, two = start(1, fmu_dir), start(2, fmu_dir)
+    samples["start"], samples["ship"] = two["start_s"], two["ship_s"]
+    try:
+        for r in range(repeat):
+            print(f"repeat {r + 1}/{repeat}: bare, 1 worker, 2 workers ...", file=sys.stderr, flush=True)
+            samples["repeats"].append({"bare_s": bare_runs(fmu_dir, 3),
+                                       "one_worker": engine_batch(one["engine"], tasks, f"1-{r}"),
+                                       "two_workers": engine_batch(two["engine"], 2 * tasks, f"2-{r}")})
+    finally:
+        one["engine"].close()
+        two["engine"].close()
+    samples["load_after"] = [round(x, 2) for x in os.getloadavg()]
+    return samples
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3, help="repeats (default 3)")
+    ap.add_argument("--tasks", type=int, default=12, help="tasks per worker and repeat (default 12)")
+    ap.add_argument("--out", default=str(RESULTS / "campaign.json"), help="the JSON (default benchmarks/results/campaign.json)")
+    args = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="bench_campaign_") as tmp:
+        build_fmu.build_all(out_dir=Path(tmp), log=None)
+        samples = measure(args.repeat, args.tasks, Path(tmp))
+    machine = {"created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+               "cpu": f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}",
+               "python": platform.python_version(), "dask": md.version("dask"), "distributed": md.version("distributed")}
+    summary = summary_of(samples)
+    doc = {"benchmark": "campaign", "machine": machine, "summary": summary, "samples": samples}
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp_out = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    tmp_out.write_text(json.dumps(doc, indent=1) + "\n")
+    os.replace(tmp_out, out)
+    print(report(summary, machine))
+    print(f"  {out}")
+
+
+if __name__ == "__main__":
+    main()
