@@ -9,6 +9,11 @@ in a fresh interpreter on a clean staged copy of the sources, so no stale module
 and no ``__pycache__``/editor file can end up in the FMU.  The GUID is uuid5 of the digest and the
 archive is repacked with sorted entries and fixed timestamps, so identical sources give a
 byte-identical FMU.  The .fmu is written atomically (temp file + os.replace).
+
+The modelDescription's generationDateAndTime is reproducible too (``generation_date``):
+``SOURCE_DATE_EPOCH`` if set, else the committer time of the newest commit that changed the
+FMU's sources (its script, the packages, this file), else 1980-01-01 (the archive entries'
+date) outside a git checkout. It is part of the digest, so an FMU is rebuilt when it changes.
 """
 from __future__ import annotations
 
@@ -33,8 +38,9 @@ DEFAULT_PACKAGES: tuple[Path, ...] = (SRC / "auvtf", SRC / "auvtf_fmi")
 #: CoSimulation capabilities passed to pythonfmu (FmuBase implements FMU state end to end).
 DEFAULT_OPTIONS: Mapping[str, bool] = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
 STAMP_NAME = "resources/build_stamp.json"
-#: Environment variable read by auvtf_fmi.base.FmuBase.to_xml (kept in sync by name only).
+#: Environment variables read by auvtf_fmi.base.FmuBase.to_xml (kept in sync by name only).
 SOURCE_DIGEST_ENV = "AUVTF_FMI_SOURCE_DIGEST"
+GENERATION_DATE_ENV = "AUVTF_FMI_GENERATION_DATE"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
@@ -121,16 +127,34 @@ def _pythonfmu_dir() -> Path:
     return path
 
 
-def source_digest(files: Mapping[str, Path], options: Mapping[str, bool], name: str) -> str:
-    """SHA-256 over everything that determines the FMU's content."""
+def source_digest(files: Mapping[str, Path], options: Mapping[str, bool], name: str,
+                  date: str = "") -> str:
+    """SHA-256 over everything that determines the FMU's content (``date``: its generation date)."""
     pfmu = _pythonfmu_dir()
     items = dict(files)
     items.update({f"pythonfmu/{p.name}": p for p in pfmu.glob("*.py")})
     items.update({f"binaries/{p.relative_to(pfmu / 'resources' / 'binaries').as_posix()}": p
                   for p in (pfmu / "resources" / "binaries").rglob("*") if p.is_file()})
     items["build_fmu.py"] = Path(__file__)
-    header = json.dumps({"name": name, "options": dict(sorted(options.items()))}).encode()
+    header = json.dumps({"name": name, "options": dict(sorted(options.items())), "date": date}).encode()
     return _files.digest_files(items, header)
+
+
+def generation_date(sources: Sequence[Path], environ: Mapping[str, str] = os.environ) -> str:
+    """The FMU's generationDateAndTime, UTC ISO 8601 (module docstring): SOURCE_DATE_EPOCH, else
+    the committer time of the newest commit that touched ``sources``, else the archive date."""
+    import datetime as dt
+    epoch = environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if not epoch.isdigit():
+        try:
+            proc = subprocess.run(["git", "log", "-1", "--format=%ct", "--", *map(str, sources)], cwd=ROOT,
+                                  capture_output=True, text=True, timeout=60)
+            epoch = proc.stdout.strip() if proc.returncode == 0 else ""
+        except (OSError, subprocess.SubprocessError):
+            epoch = ""
+    if not epoch.isdigit():
+        return "%04d-%02d-%02dT%02d:%02d:%02dZ" % _ZIP_DATE
+    return dt.datetime.fromtimestamp(int(epoch), dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def read_stamp(fmu: Path) -> Optional[dict]:
@@ -156,9 +180,9 @@ def _check_inputs(script: Path, packages: Sequence[Path]) -> None:
 
 
 def _run_pythonfmu(script: Path, packages: Sequence[Path], options: Mapping[str, bool],
-                   digest: str, out: Path) -> None:
+                   digest: str, date: str, out: Path) -> None:
     """Run pythonfmu's builder in a fresh interpreter (no module cache, no bytecode files)."""
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", **{SOURCE_DIGEST_ENV: digest})
+    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1", **{SOURCE_DIGEST_ENV: digest, GENERATION_DATE_ENV: date})
     args = {"script": str(script), "dest": str(out), "packages": [str(p) for p in packages],
             "options": dict(options)}
     proc = subprocess.run([sys.executable, "-c", _CHILD, json.dumps(args)], cwd=out, env=env,
@@ -219,7 +243,8 @@ def build_fmu(script: Path | str, out_dir: Path | str = DEFAULT_OUT,
                 target.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(path, target)
                 files[rel] = target
-        digest = source_digest(files, options, script.stem)
+        date = generation_date([script, *packages, Path(__file__)])
+        digest = source_digest(files, options, script.stem, date)
         stamp = read_stamp(dest) if dest.is_file() else None
         if not force and stamp is not None and stamp.get("digest") == digest:
             if log:
@@ -227,14 +252,14 @@ def build_fmu(script: Path | str, out_dir: Path | str = DEFAULT_OUT,
             return dest, False
         built_dir = Path(tmpd, "out")
         built_dir.mkdir()
-        _run_pythonfmu(staged_script, [stage / p.name for p in packages], options, digest, built_dir)
+        _run_pythonfmu(staged_script, [stage / p.name for p in packages], options, digest, date, built_dir)
         built = built_dir / f"{script.stem}.fmu"
         if not built.is_file():
             made = ", ".join(p.name for p in built_dir.glob("*.fmu")) or "nothing"
             raise BuildError(f"{script.name}: expected {built.name} but pythonfmu produced {made} "
                              "(the model class must be named like the script)")
         new_stamp = {"digest": digest, "guid": _model_guid(built), "script": script.name,
-                     "files": sorted(files)}
+                     "files": sorted(files), "generation_date": date}
         _repack(built, dest, new_stamp)
     if log:
         log(f"built       {_rel(dest)}  guid {new_stamp['guid']}")

@@ -9,47 +9,25 @@ t + h; after initialization they are the values at the experiment's start time. 
 master (every FMU steps on the values transferred after the previous step) a consumer stepping
 from t therefore reads the signals at t, exactly what the runner feeds it: sources add no delay.
 
-The schedule is the String parameter ``setpoints``: segments ``until theta_d psi_d`` (s, rad,
-rad) separated by ``;``, e.g. ``"500 1.3089969389957472 0; 1000 -1.3089969389957472 0"``; each
+The schedule is the String parameter ``setpoints`` (``auvtf.scenario.setpoints_text`` /
+``parse_setpoints``): segments ``until theta_d psi_d`` (s, rad, rad) separated by ``;``, e.g. ``"500 1.3089969389957472 0; 1000 -1.3089969389957472 0"``; each
 setpoint holds up to and including t = until, the last one also after it (``Scenario.setpoint``).
+A time within ``TIME_TOLERANCE`` (relative) of an ``until`` counts as that ``until``: a master
+that accumulates its time by repeated addition (fmpy's SSP simulator: 0.1 + 0.1 + 0.1 =
+0.30000000000000004) switches at the same step as one that computes k h.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence, Tuple
+from typing import Optional, Sequence
 
-from auvtf.scenario import Scenario, SetpointSegment, SinusoidalDisturbance
+from auvtf.scenario import Scenario, SinusoidalDisturbance, parse_setpoints
 from auvtf_fmi import FmuBase, InvalidParameter, Output, Parameter
+from auvtf_fmi.base import TIME_TOLERANCE
 
 _DEFAULT = SinusoidalDisturbance()
 _AXES = ("x", "y", "z")
-
-
-def parse_setpoints(text: str) -> Tuple[SetpointSegment, ...]:
-    """The segments of a ``setpoints`` string; ValueError with the reason if it is malformed."""
-    segments = []
-    for part in text.split(";"):
-        fields = part.split()
-        if not fields:
-            continue
-        if len(fields) != 3:
-            raise ValueError(f"segment {part.strip()!r} must be 'until theta_d psi_d'")
-        try:
-            until, theta_d, psi_d = (float(f) for f in fields)
-        except ValueError:
-            raise ValueError(f"segment {part.strip()!r} is not three numbers") from None
-        if not all(math.isfinite(x) for x in (until, theta_d, psi_d)):
-            raise ValueError(f"segment {part.strip()!r} has a non-finite number")
-        segments.append(SetpointSegment(until, theta_d, psi_d))
-    if not segments:
-        raise ValueError("at least one segment 'until theta_d psi_d' is needed")
-    untils = [s.until for s in segments]
-    if any(b <= a for a, b in zip(untils, untils[1:])):
-        raise ValueError("the 'until' times must increase")
-    if not untils[-1] > 0.0:
-        raise ValueError("the last 'until' must be > 0")
-    return tuple(segments)
 
 
 def _setpoints_problem(text: str) -> Optional[str]:
@@ -102,6 +80,13 @@ class ScenarioSignals(FmuBase):
         return self._at(t + h)
 
     def _at(self, t: float) -> list[float]:
-        theta_d, psi_d = self.scenario.setpoint(t)
+        theta_d, psi_d = self.scenario.setpoint(self._on_schedule(t))
         dx, dy, dz = self.scenario.disturbance(t)
         return [theta_d, psi_d, dx, dy, dz]
+
+    def _on_schedule(self, t: float) -> float:
+        """t, or the ``until`` it lies within ``TIME_TOLERANCE`` of (module docstring)."""
+        for seg in self.scenario.setpoints:
+            if abs(t - seg.until) <= TIME_TOLERANCE * max(1.0, abs(seg.until)):
+                return seg.until
+        return t

@@ -4,6 +4,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -92,7 +93,11 @@ def test_units_descriptions_and_structure(demo_fmu):
     assert [u.variable.name for u in md.initialUnknowns] == ["acc"]
     assert all(u.dependencies == [] for u in md.outputs)        # no direct feedthrough
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
-    assert md.variableNamingConvention == "flat" and md.generationDateAndTime is None
+    assert md.variableNamingConvention == "flat"
+    # build_fmu.generation_date: reproducible (SOURCE_DATE_EPOCH or the sources' last commit), UTC.
+    assert re.fullmatch(r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ", md.generationDateAndTime)
+    de = md.defaultExperiment
+    assert (de.startTime, de.stopTime, de.stepSize) == ("0.0", "10.0", "0.1")
     # value references: Real inputs, Real outputs, Real parameters, then the rest
     assert [v.valueReference for v in md.modelVariables] == list(range(len(md.modelVariables)))
 

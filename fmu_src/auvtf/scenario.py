@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Tuple
+from typing import Sequence, Tuple
 
 from .signals import Vec2
 from .so3 import Vec3
@@ -26,6 +26,39 @@ class SetpointSegment:
     until: float
     theta_d: float
     psi_d: float
+
+
+def setpoints_text(setpoints: Sequence[SetpointSegment]) -> str:
+    """A schedule as text: ``until theta_d psi_d`` segments (s, rad, rad) separated by ``"; "``,
+    the numbers in ``repr`` (``parse_setpoints`` reads them back bit for bit). The form the
+    ScenarioSignals FMU's ``setpoints`` parameter takes."""
+    return "; ".join(f"{s.until!r} {s.theta_d!r} {s.psi_d!r}" for s in setpoints)
+
+
+def parse_setpoints(text: str) -> Tuple[SetpointSegment, ...]:
+    """The segments of a ``setpoints_text``; ValueError with the reason if it is malformed."""
+    segments = []
+    for part in text.split(";"):
+        fields = part.split()
+        if not fields:
+            continue
+        if len(fields) != 3:
+            raise ValueError(f"segment {part.strip()!r} must be 'until theta_d psi_d'")
+        try:
+            until, theta_d, psi_d = (float(f) for f in fields)
+        except ValueError:
+            raise ValueError(f"segment {part.strip()!r} is not three numbers") from None
+        if not all(math.isfinite(x) for x in (until, theta_d, psi_d)):
+            raise ValueError(f"segment {part.strip()!r} has a non-finite number")
+        segments.append(SetpointSegment(until, theta_d, psi_d))
+    if not segments:
+        raise ValueError("at least one segment 'until theta_d psi_d' is needed")
+    untils = [s.until for s in segments]
+    if any(b <= a for a, b in zip(untils, untils[1:])):
+        raise ValueError("the 'until' times must increase")
+    if not untils[-1] > 0.0:
+        raise ValueError("the last 'until' must be > 0")
+    return tuple(segments)
 
 
 @dataclass(frozen=True)

@@ -13,16 +13,20 @@ from typing import Any, Iterator, Tuple
 
 @dataclass(frozen=True)
 class Signal:
-    """A named scalar signal with its unit (FMI unit string) and a one-line description."""
+    """A named scalar signal with its unit (FMI unit string), a one-line description and, for an
+    input, the start value an FMU declares (together the inputs' start values are a valid
+    operating point, so an FMU runs on its own)."""
 
     name: str
     unit: str
     description: str
+    start: float = 0.0
 
 
 #: The measured attitude: the plant outputs it, every controller reads it (same names, same order).
+#: As inputs they start at the identity (level attitude).
 ROTATION_SIGNALS: Tuple[Signal, ...] = tuple(
-    Signal(f"R{i}{j}", "1", f"body-to-NED rotation matrix, row {i} column {j}")
+    Signal(f"R{i}{j}", "1", f"body-to-NED rotation matrix, row {i} column {j}", 1.0 if i == j else 0.0)
     for i in (1, 2, 3) for j in (1, 2, 3)
 )
 

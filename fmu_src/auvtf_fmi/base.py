@@ -64,6 +64,13 @@ and t is finite and not before the end of the previous accepted step (relative t
 (setupExperiment or enterInitializationMode after initialization, exitInitializationMode
 outside initialization mode) are ignored, logged and make the next doStep fail once; doStep
 after terminate is rejected.
+Priming step: a model with ``PRIMING = True`` (the controllers) accepts a doStep whose Real inputs
+are all exactly 0 while ``awaiting_first_sample()`` is true: ``on_step`` is not called, the outputs
+(the initial ones: zero torque) and all state stay as they are, the time advances, and one info
+line says so. A host that starts every connection at 0 (fmpy's SSP simulator) makes exactly such
+a first Jacobi step before any output has reached an input; all-zero inputs are no valid sample
+(R = 0 is no rotation), so the step is taken as "no sample yet" instead of being rejected. The
+next step with inputs is the model's first sample; after it, all-zero inputs are judged as usual.
 A rejected step keeps the previous Real outputs, but not private state the hook already changed
 (compute into locals, assign at the end of ``on_step``, or put it back, as ``auvtf_fmi.models``
 does) nor non-Real outputs set by ``set_value``.
@@ -106,6 +113,7 @@ from typing import Any, Callable, ClassVar, Iterable, Mapping, Optional, Sequenc
 from xml.etree.ElementTree import Element, SubElement
 
 from pythonfmu._version import __version__ as PYTHONFMU_VERSION
+from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.fmi2slave import FMI2_MODEL_OPTIONS, Fmi2Slave
 from pythonfmu.logmsg import LogMsg
@@ -117,6 +125,8 @@ __all__ = [
     "DISPLAY_UNITS",
     "GUID_NAMESPACE",
     "SOURCE_DIGEST_ENV",
+    "GENERATION_DATE_ENV",
+    "generation_date",
     "Var",
     "Input",
     "Output",
@@ -161,6 +171,9 @@ GUID_NAMESPACE = uuid.UUID("6f1d3c1e-8a57-5d2c-9b0e-4a7c2f3e9d10")
 
 #: Environment variable through which build_fmu.py hands the source digest to ``to_xml``.
 SOURCE_DIGEST_ENV = "AUVTF_FMI_SOURCE_DIGEST"
+#: Environment variable through which build_fmu.py hands ``to_xml`` the generationDateAndTime
+#: (ISO 8601, UTC); without it ``SOURCE_DATE_EPOCH`` (seconds) is used, else none is written.
+GENERATION_DATE_ENV = "AUVTF_FMI_GENERATION_DATE"
 
 #: Marker and layout version of the FMU state dict (and of its serialized JSON).
 STATE_FORMAT = "auvtf_fmi.fmu_state"
@@ -197,6 +210,20 @@ def fmt_value(x: Any) -> str:
 def guid_from_digest(model_name: str, digest: str) -> str:
     """The GUID of a model whose sources hash to digest (stable across rebuilds)."""
     return str(uuid.uuid5(GUID_NAMESPACE, f"{model_name}:{digest}"))
+
+
+def generation_date(environ: Mapping[str, str] = os.environ) -> Optional[str]:
+    """The modelDescription's generationDateAndTime: ``GENERATION_DATE_ENV`` as given, else
+    ``SOURCE_DATE_EPOCH`` as UTC ISO 8601, else None (reproducible builds fix one of the two)."""
+    text = environ.get(GENERATION_DATE_ENV)
+    if text:
+        return text
+    epoch = environ.get("SOURCE_DATE_EPOCH")
+    if epoch and epoch.strip().isdigit():
+        import datetime as dt
+        stamp = dt.datetime.fromtimestamp(int(epoch), dt.timezone.utc)
+        return stamp.strftime("%Y-%m-%dT%H:%M:%SZ")
+    return None
 
 
 class InvalidParameter(Exception):
@@ -455,6 +482,11 @@ class FmuBase(Fmi2Slave):
                                                 "canSerializeFMUstate": True}
     #: Largest communication step doStep accepts (s); see the module docstring.
     MAX_STEP_SIZE: ClassVar[float] = 1e6
+    #: Whether all-zero inputs before the first sample make a priming step (module docstring).
+    PRIMING: ClassVar[bool] = False
+    #: The DefaultExperiment every FMU declares: 0 .. 10 s at the project's step, 0.1 s.
+    default_experiment: ClassVar[DefaultExperiment] = DefaultExperiment(start_time=0.0, stop_time=10.0,
+                                                                        step_size=0.1)
 
     _VARS: ClassVar[tuple[Var, ...]] = ()
     _START: ClassVar[list] = []
@@ -536,6 +568,10 @@ class FmuBase(Fmi2Slave):
 
     def on_parameters_changed(self) -> None:
         """Called before a step after tunable parameters changed (and passed their checks)."""
+
+    def awaiting_first_sample(self) -> bool:
+        """Whether the model has taken no input sample yet (consulted only if ``PRIMING``)."""
+        return False
 
     def on_terminate(self) -> None:
         """Called at fmi2Terminate."""
@@ -672,6 +708,13 @@ class FmuBase(Fmi2Slave):
             v = self.values
             ni = self._NI
             ins = v[:ni]
+            if self.PRIMING and not any(ins) and self.awaiting_first_sample():
+                self._log(Fmi2Status.ok, f"doStep at t = {fmt_value(current_time)}: every input is 0 before "
+                          "the first sample (no output has reached the inputs yet): a priming step, the "
+                          "initial outputs kept, nothing advanced")
+                self._t_end = current_time + step_size
+                self._t_min = _time_floor(self._t_end)
+                return True
             if not math.isfinite(sum(ins)):
                 bad = self._first_nonfinite(ins, 0, True)
                 if bad:
@@ -1058,6 +1101,9 @@ class FmuBase(Fmi2Slave):
                 attrib[attr] = str(value)
         attrib.update(generationTool=f"PythonFMU {PYTHONFMU_VERSION} + auvtf_fmi",
                       variableNamingConvention="flat", numberOfEventIndicators="0")
+        date = generation_date()
+        if date is not None:
+            attrib["generationDateAndTime"] = date
         root = Element("fmiModelDescription", attrib)
 
         options = {o.name: o.value for o in FMI2_MODEL_OPTIONS}

@@ -56,15 +56,24 @@ def params_of(fmu: FmuBase, params_type: type) -> Any:
 
 
 def inputs_of(signals: Sequence[Signal]) -> Tuple[Var, ...]:
-    return tuple(Input(s.name, s.unit, s.description) for s in signals)
+    """One FMU input per signal, with the signal's start value."""
+    return tuple(Input(s.name, s.unit, s.description, s.start) for s in signals)
 
 
 def outputs_of(signals: Sequence[Signal], initial: str = "exact") -> Tuple[Var, ...]:
+    """One FMU output per signal (``initial="calculated"``: set by ``on_initialize``, no start)."""
     return tuple(Output(s.name, s.unit, s.description, initial=initial) for s in signals)
 
 
 class PlantFmu(FmuBase):
-    """The REMUS100 attitude plant: doStep(t, h) integrates over [t, t + h] with inputs held."""
+    """The REMUS100 attitude plant: doStep(t, h) integrates over [t, t + h] with inputs held.
+
+    The initial-state parameters are the state at t = 0, which the plant holds until t = 0: a step
+    that ends at or before 0 keeps it (and its outputs), a step across 0 integrates over [0, t + h].
+    So a master may start a step early to pass the plant's initial outputs on before t = 0 (fmpy's
+    SSP simulator, which starts every connection at 0: docs/interface.md, "Hosts that start
+    every connection at 0").
+    """
 
     VARIABLES = (inputs_of(plant_model.INPUTS) + outputs_of(plant_model.OUTPUTS, "calculated")
                  + parameters_from(plant_model.PlantParams) + PLANT_INITIAL)
@@ -84,6 +93,11 @@ class PlantFmu(FmuBase):
         self.set_outputs(list(self.model.output_values()))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
+        t_end = t + h
+        if t_end <= 0.0:                    # before t = 0: the initial state holds (class docstring)
+            return self.outputs()
+        if t < 0.0:
+            h = t_end
         tau_y, tau_z, dx, dy, dz = self.inputs()
         model = self.model
         y0 = model.vector
@@ -113,7 +127,10 @@ class PlantFmu(FmuBase):
 
 
 def controller_variables(spec: ControllerSpec) -> Tuple[Var, ...]:
-    return inputs_of(CONTROLLER_INPUTS) + outputs_of(spec.model.outputs_signals) + parameters_from(spec.params)
+    """Inputs (start: a valid operating point), outputs (calculated: ``on_initialize`` sets them
+    from the parameters, e.g. alpha(0)) and the parameters of a controller of the registry."""
+    return (inputs_of(CONTROLLER_INPUTS) + outputs_of(spec.model.outputs_signals, "calculated")
+            + parameters_from(spec.params))
 
 
 class ControllerFmu(FmuBase):
@@ -121,10 +138,17 @@ class ControllerFmu(FmuBase):
     over the previous interval, and outputs the command for [t, t + h] (docs/interface.md, "Step semantics")."""
 
     SPEC: ClassVar[ControllerSpec]
+    #: Every input 0 before the first sample is a priming step (``auvtf_fmi.base``): R = 0 is no
+    #: rotation, but a master that starts its connections at 0 has not passed the plant's on yet.
+    PRIMING = True
 
     def on_create(self) -> None:
         self.model: SampledAttitudeController | None = None
         self.repairs = 0                    # rotation inputs re-projected so far
+
+    def awaiting_first_sample(self) -> bool:
+        """True until the controller has taken its first sample (its ``t_prev`` is still None)."""
+        return self.model is not None and self.model.t_prev is None
 
     def on_initialize(self) -> None:
         self.model = self.SPEC.model(params_of(self, self.SPEC.params))
