@@ -6,7 +6,8 @@
                  [--fmu-dir DIR] [--no-build]
     info [--fmu-dir DIR]
     validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
-    readme [--results DIR] [--readme FILE] [--check]
+    readme [--results DIR] [--bench FILE] [--instructions FILE] [--mutation FILE] [--fuzz FILE]
+           [--readme FILE] [--block NAME ...] [--check]
     fuzz [--cases N] [--seed S] [--fmu NAME ...] [--jobs J] [--batch B] [--json FILE]
     campaign FILE [--scheduler ADDRESS] [--workers N] [--out DIR]   (runner.campaign)
 
@@ -488,32 +489,49 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def _setup_readme(p: argparse.ArgumentParser) -> None:
+    from .study.readme import BLOCKS, SOURCES
     p.add_argument("--results", default="results", metavar="DIR",
                    help="a study's directory, with the metrics.json `compare --out DIR` wrote (default: results)")
+    for name, source in SOURCES.items():
+        if name != "results":
+            p.add_argument(source.option, default=source.default, metavar="FILE", dest=f"source_{name}",
+                           help=f"written by `{source.writer}` (default: {source.default})")
     p.add_argument("--readme", default="README.md", metavar="FILE", help="the README to rewrite (default: README.md)")
+    p.add_argument("--block", action="append", default=None, choices=list(BLOCKS), metavar="NAME", dest="blocks",
+                   help=f"only this block (repeatable; default: all of {', '.join(BLOCKS)})")
     p.add_argument("--check", action="store_true",
-                   help="change nothing; exit 1 if a table of the README differs from the results")
+                   help="change nothing; exit 1 if a block of the README differs from its result file")
 
 
 def _cmd_readme(args: argparse.Namespace) -> int:
     from .common.files import write_files
-    from .study.readme import rewrite, tables
+    from .study.readme import SOURCES, differing, rewrite, source_path, tables
     path = Path(args.readme)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise UsageError(f"{path}: {exc.strerror}") from None
-    new = rewrite(text, tables(Path(args.results)))
+    paths = {name: Path(args.results if name == "results" else getattr(args, f"source_{name}"))
+             for name in SOURCES}
+    blocks = tables(paths, args.blocks)
+    new = rewrite(text, blocks)
+
+    def origin(name: str) -> str:
+        src = source_path(name, paths)
+        return "the code" if src is None else str(src)
+    stale = differing(text, blocks)
     if args.check:
-        if new != text:
-            print(f"{path}: its measured tables differ from {args.results}/metrics.json "
-                  f"(`python -m runner readme --results {args.results}` rewrites them)")
+        if stale:
+            print(f"{path}: blocks differ from their result files: "
+                  + ", ".join(f"{name} ({origin(name)})" for name in stale)
+                  + " (`python -m runner readme` rewrites them)")
             return 1
-        print(f"{path}: tables agree with {args.results}/metrics.json")
+        print(f"{path}: blocks {', '.join(blocks)} agree with their result files")
         return 0
-    if new != text:
+    if stale:
         write_files({path: lambda f: f.write(new)}, before_commit=interrupt.commit)
-    print(f"{path}: tables {'rewritten' if new != text else 'already'} from {args.results}/metrics.json")
+    print(f"{path}: " + (f"rewrote {', '.join(stale)}" if stale else "every block already up to date")
+          + f" (blocks {', '.join(blocks)})")
     return 0
 
 
@@ -549,7 +567,7 @@ COMMANDS: Dict[str, Command] = {
     "info": Command("list bundled scenarios, controllers and the FMUs' variables", _setup_info, _cmd_info),
     "validate": Command("compare a result CSV with a reference, strictly, at the reference's time points",
                         _setup_validate, _cmd_validate),
-    "readme": Command("rewrite the README's measured tables from a study's metrics.json",
+    "readme": Command("rewrite the README's measured tables from the result files (study, benchmarks)",
                       _setup_readme, _cmd_readme),
     "fuzz": Command("drive every FMU with randomized inputs and call sequences; count host crashes, "
                     "non-finite outputs, non-finite inputs accepted", _setup_fuzz, _cmd_fuzz),

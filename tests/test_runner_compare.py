@@ -135,16 +135,53 @@ def test_bad_set_is_exit_2(tmp_path):
     assert len(proc.stderr.strip().splitlines()) == 1
 
 
+def _readme_check(out: Path, readme: Path) -> subprocess.CompletedProcess:
+    root = Path(__file__).resolve().parents[1]
+    return subprocess.run([sys.executable, "-m", "runner", "readme", "--results", str(out), "--readme",
+                           str(readme), "--check"], capture_output=True, text=True, timeout=120, cwd=root)
+
+
+def _change_a_digit(text: str, block: str) -> str:
+    """``text`` with one digit of a measured cell changed: the last cell with a digit in the first
+    row of ``block``'s table."""
+    start = text.index("\n", text.index("|---", text.index(f"<!-- begin: {block} -->"))) + 1
+    row = text[start:text.index("\n", start)]
+    cell = row.rindex("|", 0, max(i for i, ch in enumerate(row) if ch.isdigit()))   # the cell's left bar
+    i = start + next(i for i in range(cell, len(row)) if row[i].isdigit())
+    return text[:i] + str((int(text[i]) + 1) % 10) + text[i + 1:]
+
+
 def test_readme_tables_are_what_the_full_study_gives(tmp_path):
     """The README's measured tables come from `compare`: run the whole study (both scenarios,
-    every controller, the Jacobi couplings) and check the README against it."""
+    every controller, the Jacobi couplings, the fault scenario) and check the README against it
+    (every block: the study's and the committed benchmark files'). A copy of the README with one
+    digit changed in one block fails the check, naming that block."""
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "full"
     proc = compare("--out", str(out))
     assert proc.returncode == 0, proc.stderr
-    check = subprocess.run([sys.executable, "-m", "runner", "readme", "--results", str(out), "--readme",
-                            str(root / "README.md"), "--check"], capture_output=True, text=True, timeout=120)
+    check = _readme_check(out, root / "README.md")
     assert check.returncode == 0, check.stdout + check.stderr
+    text = (root / "README.md").read_text()
+    for block in ("results", "coupling", "faults"):
+        copy = tmp_path / f"README_{block}.md"
+        copy.write_text(_change_a_digit(text, block))
+        edited = _readme_check(out, copy)
+        assert edited.returncode == 1, (block, edited.stdout + edited.stderr)
+        assert f"{block} ({out / 'metrics.json'})" in edited.stdout
+        assert [b for b in ("results", "coupling", "faults", "gains", "speed", "mutation") if f" {b} (" in
+                edited.stdout] == [block]
+    copy = tmp_path / "README_unedited.md"
+    copy.write_text(text)
+    assert _readme_check(out, copy).returncode == 0
+    # The fault runs: one per controller, under faults/, in metrics.json's "faults", not in the study's runs.
+    doc = json.loads((out / "metrics.json").read_text())
+    assert set(doc["faults"]) == set(CONTROLLERS) and set(doc["metrics"]) == {"scenario1", "scenario2"}
+    assert not any("faults" in run for run in doc["runs"])
+    for controller, entries in doc["faults"].items():
+        run = json.loads((out / "faults" / "faults_example" / f"{controller}.json").read_text())
+        assert [e["recovery_time_s"] for e in entries] == [f["recovery"]["recovery_time_s"]
+                                                          for f in run["faults"]["faults"]]
     # And the acceptance targets the README reports, from the same study.
     doc = json.loads((out / "metrics.json").read_text())
     for scenario in ("scenario1", "scenario2"):

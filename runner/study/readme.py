@@ -1,13 +1,22 @@
-"""The README's measured tables, written from a study's ``metrics.json`` (never typed in).
+"""The README's measured tables, written from result files (never typed in).
 
-``python -m runner readme [--results DIR] [--readme README.md] [--check]`` rewrites every block
-between ``<!-- begin: NAME -->`` and ``<!-- end: NAME -->`` in the README with the table NAME
-made from ``DIR/metrics.json`` (written by ``python -m runner compare --out DIR``); ``--check``
-changes nothing and exits 1 if a block differs from what the results give.
+``python -m runner readme [--results DIR] [--bench FILE] [--instructions FILE] [--mutation FILE]
+[--fuzz FILE] [--readme README.md] [--block NAME ...] [--check]`` rewrites every block between
+``<!-- begin: NAME -->`` and ``<!-- end: NAME -->`` in the README with the Markdown NAME made
+from its source (``BLOCKS``); ``--block`` limits it to some blocks; ``--check`` changes nothing
+and exits 1 naming every block that differs from what its source gives.
 
-Blocks: ``results`` (the study under Gauss-Seidel: ISE with its ratio to the actuator floor,
-ITSE, CE, saturation, steady state), ``coupling`` (the Jacobi-coupling runs beside them) and
-``gains`` (the defaults the FMUs ship, from the parameter dataclasses).
+Blocks and sources (``SOURCES``):
+
+- ``results`` (the study under Gauss-Seidel: ISE with its ratio to the actuator floor, ITSE, CE,
+  saturation, steady state), ``coupling`` (the Jacobi-coupling runs beside them) and ``faults``
+  (the recovery of every controller from each fault of ``faults_example``): ``DIR/metrics.json``,
+  written by ``python -m runner compare --out DIR``;
+- ``gains``: the defaults the FMUs ship, from the parameter dataclasses;
+- ``speed``: ``benchmarks/results/latest.json`` (``python benchmarks/bench_suite.py``);
+- ``instructions``: ``benchmarks/results/instructions.json`` (``python benchmarks/bench_instructions.py``);
+- ``mutation``: ``benchmarks/results/mutation.json`` (``python benchmarks/mutation.py``);
+- ``fuzz``: ``benchmarks/results/fuzz.json`` (``python -m runner fuzz --cases 10000 --json ...``).
 """
 
 from __future__ import annotations
@@ -16,13 +25,15 @@ import json
 import math
 import re
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Mapping
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 from ..common.errors import UsageError
 from ..common.tables import markdown_table
-from .report import label
+from . import readme_bench
+from .report import fault_label, fault_window, label, recovery_cell
 
-__all__ = ["BLOCKS", "tables", "rewrite", "SCENARIO_TITLES"]
+__all__ = ["BLOCKS", "SOURCES", "tables", "rewrite", "differing", "SCENARIO_TITLES"]
 
 #: How the paper scenarios are titled in the README tables.
 SCENARIO_TITLES = {"scenario1": "1 (theta_d = 90 deg, 800 s)",
@@ -112,26 +123,101 @@ def gains_table(doc: Mapping[str, Any]) -> str:
     return _block(["controller", "parameter", "default", "unit"], rows)
 
 
-BLOCKS: Dict[str, Callable[[Mapping[str, Any]], str]] = {"results": results_table, "coupling": coupling_table,
-                                                          "gains": gains_table}
+def faults_table(doc: Mapping[str, Any]) -> str:
+    """Per fault of the fault scenario: its window and each controller's recovery time."""
+    per_controller = doc.get("faults")
+    if not per_controller:
+        return "No fault runs in this study (`python -m runner compare --no-faults`).\n"
+    controllers = list(per_controller)
+    rows = [[fault_label(entry), fault_window(entry)] + [recovery_cell(per_controller[c][i]) for c in controllers]
+            for i, entry in enumerate(per_controller[controllers[0]])]
+    return _block(["fault", "window (s)"] + [label(c) for c in controllers], rows)
 
 
-def tables(results_dir: Path) -> Dict[str, str]:
-    """Every block's table from ``results_dir/metrics.json``."""
-    path = Path(results_dir) / "metrics.json"
+@dataclass(frozen=True)
+class Source:
+    """Where a block's numbers come from: the option naming the file, its default, what writes it."""
+
+    option: str
+    default: str
+    writer: str
+
+
+#: The sources of the blocks (``gains`` has none: it is read from the code).
+SOURCES: Dict[str, Source] = {
+    "results": Source("--results", "results/metrics.json", "python -m runner compare --out DIR"),
+    "bench": Source("--bench", "benchmarks/results/latest.json", "python benchmarks/bench_suite.py"),
+    "instructions": Source("--instructions", "benchmarks/results/instructions.json",
+                           "python benchmarks/bench_instructions.py"),
+    "mutation": Source("--mutation", "benchmarks/results/mutation.json", "python benchmarks/mutation.py"),
+    "fuzz": Source("--fuzz", "benchmarks/results/fuzz.json",
+                   "python -m runner fuzz --cases 10000 --json benchmarks/results/fuzz.json"),
+}
+
+#: block -> (its source, or None for the code; the function that makes it from the source's JSON).
+BLOCKS: Dict[str, Tuple[Optional[str], Callable[..., str]]] = {
+    "results": ("results", results_table), "coupling": ("results", coupling_table),
+    "faults": ("results", faults_table), "gains": (None, gains_table),
+    "speed": ("bench", readme_bench.speed_block), "instructions": ("instructions", readme_bench.instructions_block),
+    "mutation": ("mutation", readme_bench.mutation_block), "fuzz": ("fuzz", readme_bench.fuzz_block),
+}
+
+
+def _load(source: str, path: Path) -> Any:
+    """A source's JSON; UsageError (one line, exit 2) naming the file and what writes it."""
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise UsageError(f"{path}: not found (run `python -m runner compare --out {results_dir}` first)") from None
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"{path}: not a metrics file ({exc})") from None
-    return {name: make(doc) for name, make in BLOCKS.items()}
+        raise UsageError(f"{path}: not found (written by `{SOURCES[source].writer}`)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise UsageError(f"{path}: not a {source} file ({exc})") from None
+
+
+def source_path(name: str, paths: Mapping[str, Path]) -> Optional[Path]:
+    """The file block ``name`` is made from (None: from the code); ``paths[source]`` is a source's
+    file (default ``SOURCES[source].default``), for ``results`` also a study's directory."""
+    source = BLOCKS[name][0]
+    if source is None:
+        return None
+    path = Path(paths.get(source, SOURCES[source].default))
+    return path / "metrics.json" if source == "results" and path.suffix != ".json" else path
+
+
+def tables(paths: Mapping[str, Path], names: Optional[Sequence[str]] = None) -> Dict[str, str]:
+    """The blocks ``names`` (default all) from their sources (``source_path``)."""
+    names = list(BLOCKS) if names is None else list(names)
+    unknown = [n for n in names if n not in BLOCKS]
+    if unknown:
+        raise UsageError(f"no block {', '.join(unknown)} (blocks: {', '.join(BLOCKS)})")
+    docs: Dict[str, Any] = {}
+    out = {}
+    for name in names:
+        source, make = BLOCKS[name]
+        if source is None:
+            out[name] = make({})
+            continue
+        path = source_path(name, paths)
+        assert path is not None
+        if source not in docs:
+            docs[source] = _load(source, path)
+        out[name] = make(docs[source]) if source == "results" else make(docs[source], path.as_posix())
+    return out
+
+
+def _bodies(text: str) -> Dict[str, str]:
+    return {m.group("name"): m.group("body") for m in _MARK.finditer(text)}
 
 
 def rewrite(text: str, blocks: Mapping[str, str]) -> str:
-    """``text`` with each marked block replaced; UsageError if a block's markers are missing."""
-    found = {m.group("name") for m in _MARK.finditer(text)}
-    missing = sorted(set(blocks) - found)
+    """``text`` with each block of ``blocks`` replaced (the others kept); UsageError if a block's
+    markers are missing."""
+    missing = sorted(set(blocks) - set(_bodies(text)))
     if missing:
         raise UsageError(f"README has no block {', '.join(missing)} (<!-- begin: NAME --> ... <!-- end: NAME -->)")
     return _MARK.sub(lambda m: m.group(1) + blocks.get(m.group("name"), m.group("body")) + m.group(4), text)
+
+
+def differing(text: str, blocks: Mapping[str, str]) -> List[str]:
+    """The blocks of ``blocks`` whose text in ``text`` is not what their source gives."""
+    bodies = _bodies(text)
+    return [name for name, body in blocks.items() if bodies.get(name) != body]

@@ -1,0 +1,202 @@
+"""The README blocks made from the committed measurement files in ``benchmarks/results/``.
+
+Each function turns one JSON document into the Markdown of one block (``runner.study.readme``
+puts them between the block's markers); none imports anything from ``benchmarks/`` (the runner
+reads the files the scripts wrote):
+
+- ``speed_block``: ``latest.json`` of ``python benchmarks/bench_suite.py`` (its ``summary``);
+- ``instructions_block``: ``instructions.json`` of ``python benchmarks/bench_instructions.py``;
+- ``mutation_block``: ``mutation.json``, the per-module scores ``python benchmarks/mutation.py``
+  merges its runs into;
+- ``fuzz_block``: the ``--json`` report of ``python -m runner fuzz``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Dict, List, Mapping, Optional, Sequence
+
+from ..common.errors import UsageError
+from ..common.tables import markdown_table
+from .report import label
+
+
+def _block(header: Sequence[str], rows: Sequence[Sequence[str]], after: Sequence[str] = (),
+           before: Sequence[str] = ()) -> str:
+    """Paragraphs ``before``, the table (columns without alignment marks), paragraphs ``after``."""
+    lines: List[str] = []
+    for text in before:
+        lines += [text, ""]
+    lines += markdown_table(header, rows, "-" * len(header))
+    for text in after:
+        lines += ["", text]
+    return "\n".join(lines) + "\n"
+
+
+def _key(doc: Mapping[str, Any], key: str, source: str) -> Any:
+    """``doc[key]``, or a UsageError naming the file and what writes it."""
+    try:
+        return doc[key]
+    except (KeyError, TypeError):
+        raise UsageError(f"{source}: no {key!r} (not a file of that kind, or written by an older script; "
+                         "run the script again)") from None
+
+
+def _range(values: Sequence[float], fmt: str) -> str:
+    lo, hi = min(values), max(values)
+    return format(lo, fmt) if format(lo, fmt) == format(hi, fmt) else f"{format(lo, fmt)}-{format(hi, fmt)}"
+
+
+# --------------------------------------------------------------------------- speed
+
+#: The speed table's rows: (label, summary key, format, unit).
+SPEED_ROWS = (
+    ("in-process closed loop (`auvtf.closed_loop.simulate`)", "in_process_s", ".2f", " s"),
+    ("through the FMUs, fmpy runner (`RunResult.wall_time`)", "fmus_s", ".2f", " s"),
+    ("FMI call floor (same master, trivial FMUs with the same variables)", "call_floor_s", ".2f", " s"),
+    ("FMI adds (co-sim loop - in-process) / floor", "fmi_adds_over_floor", ".2f", ""),
+    ("libcosim, same FMUs (wall)", "libcosim_s", ".2f", " s"),
+    ("fmpy faster than libcosim by", "libcosim_over_fmpy", ".1f", " x"),
+    ("`python -m runner run scenario1` end to end", "end_to_end_s", ".2f", " s"),
+)
+#: The per-step rows (loop CPU time per communication step, microseconds).
+STEP_ROWS = (
+    ("per step through the FMUs (stepping loop, CPU time)", "total"),
+    ("... plant model (RK4 sub-steps + outputs)", "plant_model"),
+    ("... controller law", "controller_model"),
+    ("... glue inside the two doSteps", "glue"),
+    ("... fmi2Get/SetReal (4 calls)", "get_set"),
+    ("... master's own Python", "master"),
+)
+
+
+def _machine_line(s: Mapping[str, Any]) -> str:
+    """Which run, on which machine, with which versions, under which load."""
+    m, v, load = s["machine"], s["versions"], s["load"]
+    cpu = f"{m.get('logical_cpus')} vCPU" if m.get("virtualized") else f"{m.get('logical_cpus')} CPU"
+    mhz = f" ({float(m['mhz']) / 1000:.1f} GHz)" if m.get("mhz") else ""
+    soft = ", ".join(f"{k} {v[k]}" for k in ("python", "FMPy", "pythonfmu", "libcosimpy", "numpy") if k in v)
+    how = "`python benchmarks/bench_suite.py" + (" --quick" if s.get("quick") else "") + "`"
+    text = (f"Measured by {how} (medians of {s['repeat']} interleaved repeat{'s' if s['repeat'] > 1 else ''}), "
+            f"started {s['started']} at commit {s['git']}: {cpu} {m.get('model')}{mhz}"
+            f"{', virtual machine' if m.get('virtualized') else ''}; {soft}. Other processes used "
+            f"{load['other_cpus']:.2f} CPUs on average during the run (load average {load['start'][0]:.2f} "
+            f"at the start, {load['end'][0]:.2f} at the end)")
+    if load.get("busy"):
+        return text + ": **measured under load**, so the times are higher than on an idle machine."
+    return text + ": an idle machine."
+
+
+def _target_text(t: Mapping[str, Any]) -> str:
+    values = list(t["values"].values())
+    unit = f" {t['unit']}" if t["unit"] else ""
+    if t["relation"] == "within":
+        measured, limit = ", ".join(f"{x:.2f}" for x in values), f"within +-{100 * t['limit']:.0f} %"
+    else:
+        measured, limit = _range(values, ".3g") + unit, f"{t['relation']} {t['limit']:g}{unit}"
+    return f"{t['what']} {measured} ({limit}: {'met' if t['met'] else '**not met**'})"
+
+
+def _compare_text(c: Optional[Mapping[str, Any]]) -> Optional[str]:
+    if not c:
+        return None
+    cmd = " ".join(["python -m runner compare", *c.get("args", [])])
+    text = f"`{cmd}` {c['wall_s']:.1f} s"
+    if "runs" in c:
+        text += (f" ({c['runs']} runs, {c['steps']} steps: the runs {c['runs_s']:.1f} s on {c['processes']} "
+                 f"processes, metrics, figures and report {c['analysis_s']:.1f} s, the rest start-up)")
+    return text + f", peak memory {c['maxrss_mb']:.0f} MB"
+
+
+def speed_block(doc: Mapping[str, Any], source: str = "latest.json") -> str:
+    """The Speed section: machine and load, the table per controller, the targets."""
+    s = _key(doc, "summary", source)
+    controllers = list(s["controllers"])
+    per = s["controllers"]
+    rows = [[name] + [format(per[c][key], fmt) + unit for c in controllers] for name, key, fmt, unit in SPEED_ROWS]
+    rows += [[name] + [f"{per[c]['per_step_us'][key]:.0f} us" for c in controllers] for name, key in STEP_ROWS]
+    after = ["Targets of issue 5: " + "; ".join(_target_text(t) for t in s["targets"]) + "."]
+    runs = [x for x in (_compare_text(s.get("compare_paper")), _compare_text(s.get("compare"))) if x]
+    if runs:
+        after.append("The study: " + "; ".join(runs) + ".")
+    if s.get("spread") is not None:
+        after.append(f"Identical runs in this measurement varied by up to {100 * s['spread']:.0f} % "
+                     "(the largest (max - min) / median over the repeats of a whole run).")
+    return _block([f"Scenario 1, {s['steps']} steps"] + [label(c) for c in controllers], rows, after,
+                  [_machine_line(s)])
+
+
+# --------------------------------------------------------------------------- instructions
+
+def instructions_block(doc: Mapping[str, Any], source: str = "instructions.json") -> str:
+    """Instructions per step between the stop times, and over the whole scenario if measured."""
+    rows_in = _key(doc, "intervals", source)
+    times, counts, step = doc["stop_times_s"], doc["instructions"], doc["step_s"]
+    first = rows_in[0]["per_step"]
+    rows = [[f"{r['from_s']:g} - {r['to_s']:g} s", f"{r['steps']}", f"{r['per_step']:,.0f}",
+             f"{100 * (r['per_step'] / first - 1):+.1f} %"] for r in rows_in]
+    from ..cosim import scenarios
+    stop = scenarios.load(doc["scenario"]).scenario.stop_time
+    if stop in times and times.index(stop) > 1:
+        k = times.index(stop)
+        steps = round(stop / step) - round(times[0] / step)
+        rows.append([f"{times[0]:g} - {stop:g} s (the whole scenario)", f"{steps}",
+                     f"{(counts[k] - counts[0]) / steps:,.0f}", ""])
+    who = f"{doc['scenario']}, {'through the FMUs' if doc['mode'] == 'fmpy' else 'in process'}, {doc['controller']}"
+    before = [f"`{doc['command']}` ({doc['valgrind']}, Python {doc['python']}, {doc['date']}, "
+              f"commit {doc['git']}):"]
+    return _block([who, "steps", "instructions per step", "vs the first interval"], rows, before=before)
+
+
+# --------------------------------------------------------------------------- mutation
+
+def _percent(x: Optional[float]) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f} %"
+
+
+def mutation_block(doc: Mapping[str, Any], source: str = "mutation.json") -> str:
+    """Per module: killed / total, score, whether the target is met, and which run measured it."""
+    modules: Mapping[str, Mapping[str, Any]] = _key(doc, "modules", source)
+    target, targets = doc["target"], doc.get("target_modules", [])
+    order = list(targets) + sorted(m for m in modules if m not in targets)
+    rows = []
+    for name in order:
+        e = modules.get(name)
+        goal = f"{'yes' if name in targets else 'no'}"
+        if e is None:
+            rows.append([f"`{name}`", "not measured yet", "", goal, ""])
+            continue
+        met = "" if name not in targets else (" (met)" if e["killed"] >= target * e["total"] else " (**not met**)")
+        run = ", ".join(x for x in (e.get("commit") and f"commit {e['commit']}", e.get("date")) if x) or "not recorded"
+        rows.append([f"`{name}`", f"{e['killed']} / {e['total']}", _percent(e["killed"] / e["total"]) + met,
+                     goal, run])
+    killed = sum(e["killed"] for e in modules.values())
+    total = sum(e["total"] for e in modules.values())
+    after = [f"All measured modules: {killed} / {total} ({_percent(killed / total if total else None)}). "
+             f"Target: >= {100 * target:.0f} % killed in the target modules; a timed-out mutant counts as "
+             "killed, one no test reaches as surviving."]
+    return _block(["module", "killed / total", "score", "target module", "measured at"],
+                  rows, after)
+
+
+# --------------------------------------------------------------------------- fuzz
+
+def _total(fmus: Mapping[str, Mapping[str, Any]], counter: str) -> int:
+    return sum(int(f["counts"].get(counter, 0)) for f in fmus.values())
+
+
+def fuzz_block(doc: Mapping[str, Any], source: str = "fuzz.json") -> str:
+    """The fuzz campaign in one paragraph: cases, calls, time and every anomaly counter."""
+    fmus: Dict[str, Mapping[str, Any]] = _key(doc, "fmus", source)
+    cases, calls = _total(fmus, "cases"), _total(fmus, "calls")
+    anomalies = sum(int(f["anomalies"]) for f in fmus.values())
+    named = [("host_crashes", "host crashes"), ("hangs", "hangs"), ("nonfinite_outputs", "non-finite outputs"),
+             ("nonfinite_accepted", "non-finite inputs accepted")]
+    counts = ", ".join(f"**{_total(fmus, key):,}** {what}" for key, what in named)
+    rejected, accepted = _total(fmus, "nonfinite_rejected"), _total(fmus, "nonfinite_accepted")
+    such = f"{rejected:,} such steps, all rejected" if accepted == 0 else f"{rejected:,} rejected"
+    how = f" in {doc['wall_seconds']:.0f} s on {doc['jobs']} jobs" if "wall_seconds" in doc else ""
+    when = f" (finished {doc['finished_utc']})" if "finished_utc" in doc else ""
+    text = (f"`python -m runner fuzz --cases {doc['cases_per_fmu']} --seed {doc['seed']}`{when}: "
+            f"{len(fmus)} FMUs x {doc['cases_per_fmu']:,} cases = {cases:,} cases ({calls:,} FMI calls){how}: "
+            f"{counts} ({such}); {anomalies} anomalies of any kind.")
+    return text + "\n"
