@@ -1,9 +1,11 @@
 """Command line: ``python -m runner build|run|info`` (also the ``auvtf`` console script).
 
     build [--force] [--fmu-dir DIR]
-    run SCENARIO [--controller NAME] [--out DIR] [--set NAME=VALUE ...]
+    run SCENARIO|ARCHIVE.ssp [--controller NAME] [--out DIR] [--set NAME=VALUE ...]
                  [--algorithm gauss-seidel|jacobi|jacobi-direct] [--progress|--no-progress]
                  [--fmu-dir DIR] [--no-build]
+    export-osp SCENARIO --out DIR [--controller NAME] [--set NAME=VALUE ...]
+    export-ssp SCENARIO [--out FILE] [--force] [--controller NAME] [--set NAME=VALUE ...]
     info [--fmu-dir DIR]
     validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
     readme [--results DIR] [--bench FILE] [--instructions FILE] [--mutation FILE] [--fuzz FILE]
@@ -72,9 +74,11 @@ def _add_fmu_options(p: argparse.ArgumentParser) -> None:
                    help="use the FMUs as they are (do not rebuild stale or missing ones)")
 
 
-def _add_scenario(p: argparse.ArgumentParser) -> None:
+def _add_scenario(p: argparse.ArgumentParser, ssp: bool = False) -> None:
     p.add_argument("scenario", metavar="SCENARIO",
-                   help="bundled scenario name (see `info`) or path of a scenario .toml file")
+                   help="bundled scenario name (see `info`) or path of a scenario .toml file"
+                        + (" or of an SSP archive (.ssp, from export-ssp: run in the project's SSP host)"
+                           if ssp else ""))
 
 
 def _add_progress(p: argparse.ArgumentParser, what: str) -> None:
@@ -106,9 +110,9 @@ def _cmd_build(args: argparse.Namespace) -> int:
 def _setup_run(p: argparse.ArgumentParser) -> None:
     from auvtf.closed_loop import ALGORITHMS
     from auvtf.registry import CONTROLLERS
-    _add_scenario(p)
-    p.add_argument("--controller", default="proposed", choices=list(CONTROLLERS),
-                   help="controller FMU to run (default: proposed)")
+    _add_scenario(p, ssp=True)
+    p.add_argument("--controller", default=None, choices=list(CONTROLLERS),
+                   help="controller FMU to run (default: proposed; an SSP archive names its own)")
     p.add_argument("--out", default="results", metavar="DIR",
                    help="results directory; files go to DIR/<scenario>/<controller>.csv|json "
                         "(default: results)")
@@ -255,14 +259,66 @@ def _write_run(result: Any, args: argparse.Namespace) -> Tuple[Path, Path]:
         raise UsageError(f"cannot write the results under {args.out}: {exc}") from None
 
 
-def _cmd_run(args: argparse.Namespace) -> int:
-    from .cosim import faults, scenarios
+def _print_summary(result: Any, engine: str, csv_path: Path, json_path: Path) -> None:
+    """The summary ``run`` prints: errors, saturation, times, faults, the files."""
+    from .cosim import faults
     from .study import summary
+    cols = result.columns
+    sc = result.scenario
+    err = summary.final_error_norm(cols)
+    sat = summary.time_in_saturation(cols, sc)
+    print(f"{sc.name} / {result.controller} ({engine}, {result.algorithm}): {result.steps} steps of {sc.step:g} s")
+    print(f"  final attitude error  {err:.6g} rad ({math.degrees(err):.4g} deg)")
+    print(f"  time in saturation    {sat:.6g} s of {sc.stop_time:g} s")
+    print(f"  wall time             {result.wall_time:.3f} s (stepping loop {result.loop_time:.3f} s)")
+    for line in faults.summary_lines(result):
+        print(line)
+    print(f"  {csv_path}")
+    print(f"  {json_path}")
+
+
+def _cmd_run_ssp(args: argparse.Namespace) -> int:
+    """``run ARCHIVE.ssp``: the project's SSP host (``runner.cosim.ssp_engine``)."""
+    from .common.progress import ProgressBar
+    from .cosim import results, ssp, ssp_engine
+    given = [("--controller", args.controller is not None), ("--set", bool(args.sets)),
+             ("--engine libcosim", args.engine != "fmpy"), ("--export-dir", args.export_dir is not None),
+             (f"--algorithm {args.algorithm}", args.algorithm not in (None, "jacobi"))]
+    bad = [opt for opt, on in given if on]
+    if bad:
+        raise UsageError(f"{args.scenario}: an SSP archive carries its controller, parameters and algorithm "
+                         f"(Jacobi): {', '.join(bad)} does not apply")
+    _check_writable(Path(args.out) / ssp.read_ssp(args.scenario).name)
+    interrupt.check(BEFORE_RUN)
+    show = args.progress if args.progress is not None else sys.stderr.isatty()
+    bar = ProgressBar(Path(args.scenario).name) if show else None
+    try:
+        result = ssp_engine.run_ssp(args.scenario, bar)
+    except (SimulationError, Interrupted) as exc:
+        if bar is not None:
+            bar.clear()
+            bar = None
+        results.keep_partial(exc, args.out)
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+    interrupt.event("stepped")
+    csv_path, json_path = _write_run(result, args)
+    _print_summary(result, ssp_engine.ENGINE, csv_path, json_path)
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .cosim import scenarios
+    from .cosim.ssp_engine import is_ssp_argument
     interrupt.event("imported cosim")
     interrupt.check(BEFORE_RUN)
+    if is_ssp_argument(args.scenario):
+        return _cmd_run_ssp(args)
 
     spec = scenarios.load(args.scenario)
-    controller = args.controller
+    controller = args.controller = args.controller or "proposed"
     overrides = _overrides(spec, controller, args.sets)
     if args.engine == "libcosim" and spec.faults:
         raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
@@ -275,18 +331,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     result = _simulate_run(args, spec, overrides, algorithm, fmu_dir)
     interrupt.event("stepped")
     csv_path, json_path = _write_run(result, args)
-    cols = result.columns
-    err = summary.final_error_norm(cols)
-    sat = summary.time_in_saturation(cols, spec.scenario)
-    sc = spec.scenario
-    print(f"{sc.name} / {controller} ({args.engine}, {algorithm}): {result.steps} steps of {sc.step:g} s")
-    print(f"  final attitude error  {err:.6g} rad ({math.degrees(err):.4g} deg)")
-    print(f"  time in saturation    {sat:.6g} s of {sc.stop_time:g} s")
-    print(f"  wall time             {result.wall_time:.3f} s (stepping loop {result.loop_time:.3f} s)")
-    for line in faults.summary_lines(result):
-        print(line)
-    print(f"  {csv_path}")
-    print(f"  {json_path}")
+    _print_summary(result, args.engine, csv_path, json_path)
     return 0
 
 
@@ -304,12 +349,11 @@ def _setup_export_osp(p: argparse.ArgumentParser) -> None:
     _add_fmu_options(p)
 
 
-def _cmd_export_osp(args: argparse.Namespace) -> int:
-    from .cosim import osp, scenarios
+def _export_request(args: argparse.Namespace, stopped: str) -> Tuple[Any, Dict[str, Dict[str, Any]], Path]:
+    """What both exports start with: the scenario (no faults), the overrides, the FMUs built."""
+    from .cosim import scenarios
     interrupt.event("imported cosim")
-    stopped = f"interrupted before the system was written; nothing written to {args.out}"
     interrupt.check(stopped)
-
     spec = scenarios.load(args.scenario)
     if spec.faults:
         raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
@@ -318,6 +362,13 @@ def _cmd_export_osp(args: argparse.Namespace) -> int:
     fmu_dir = _fmu_dir(args)
     _build(args, fmu_dir, stopped)
     interrupt.event("exporting")
+    return spec, overrides, fmu_dir
+
+
+def _cmd_export_osp(args: argparse.Namespace) -> int:
+    from .cosim import osp
+    stopped = f"interrupted before the system was written; nothing written to {args.out}"
+    spec, overrides, fmu_dir = _export_request(args, stopped)
     try:
         exp = osp.export_osp(spec.scenario, args.controller, Path(args.out), overrides["controller"],
                              overrides["plant"], fmu_dir, before_commit=lambda: interrupt.commit(stopped))
@@ -327,6 +378,43 @@ def _cmd_export_osp(args: argparse.Namespace) -> int:
     print(f"{sc.name} / {args.controller}: libcosim system of {len(exp.fmus)} FMUs, "
           f"{exp.steps} steps of {sc.step:g} s ({exp.step_ns} ns)")
     print(f"  {exp.system_file}")
+    return 0
+
+
+# --------------------------------------------------------------------------- export-ssp
+
+def _setup_export_ssp(p: argparse.ArgumentParser) -> None:
+    from auvtf.registry import CONTROLLERS
+    _add_scenario(p)
+    p.add_argument("--controller", default="proposed", choices=list(CONTROLLERS),
+                   help="controller FMU of the system (default: proposed)")
+    p.add_argument("--out", default="system.ssp", metavar="FILE",
+                   help="the SSP archive to write (default: system.ssp)")
+    p.add_argument("--force", action="store_true", help="replace FILE if it exists")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="sets",
+                   help="parameter override, as for run (written into the archive's parameter values)")
+    _add_fmu_options(p)
+
+
+def _cmd_export_ssp(args: argparse.Namespace) -> int:
+    from .cosim import ssp
+    out = Path(args.out)
+    if out.exists() and not args.force and not out.is_dir():
+        raise UsageError(f"{out}: exists (--force replaces it)")
+    stopped = f"interrupted before the archive was written; nothing written to {out}"
+    spec, overrides, fmu_dir = _export_request(args, stopped)
+    try:
+        exp = ssp.export_ssp(spec.scenario, args.controller, out, overrides["controller"], overrides["plant"],
+                             fmu_dir, args.force, before_commit=lambda: interrupt.commit(stopped))
+    except OSError as exc:
+        raise UsageError(f"cannot write {out}: {exc}") from None
+    sc = spec.scenario
+    print(f"{sc.name} / {args.controller}: SSP 1.0 archive of 4 FMUs, {exp.steps} steps of {sc.step:g} s "
+          f"(a Jacobi system: the command reaches the plant 2 steps late, delay_steps = 2)")
+    print(f"  {exp.path}")
+    if exp.strings:
+        print(f"  note: fmpy's SSP simulator sets no String parameters and cannot run it "
+              f"({', '.join(exp.strings)}); `python -m runner run {exp.path}` and other SSP tools can")
     return 0
 
 
@@ -564,6 +652,8 @@ COMMANDS: Dict[str, Command] = {
                        _setup_compare, _cmd_compare),
     "export-osp": Command("write a self-contained libcosim (OSP) system of a scenario",
                           _setup_export_osp, _cmd_export_osp),
+    "export-ssp": Command("write the same system as an SSP 1.0 archive (SystemStructure.ssd, FMUs, .ssv)",
+                          _setup_export_ssp, _cmd_export_ssp),
     "info": Command("list bundled scenarios, controllers and the FMUs' variables", _setup_info, _cmd_info),
     "validate": Command("compare a result CSV with a reference, strictly, at the reference's time points",
                         _setup_validate, _cmd_validate),

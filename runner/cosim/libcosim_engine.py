@@ -7,17 +7,9 @@ returns a ``runner.cosim.master.RunResult`` with the columns of ``auvtf.closed_l
 ``engine`` block to the JSON).
 
 Recording. A time-series observer samples every recorded variable after initialization (sample
-0) and after each step s (sample s + 1), in libcosim's integer-nanosecond time. Row k (t_k = k h)
-takes the values the runner's rows hold:
-
-- ``plant.*`` and the signals (``runner.theta_d``, ``runner.psi_d``, ``runner.tau_d_*``): sample k,
-  the values transferred into the step at t_k;
-- ``controller.*``: sample k + 1, the outputs of the controller's step at t_k;
-- ``runner.tau_*_applied``: sample k + 1 of ``saturation.tau_*_applied``, the torque the plant
-  applied over [t_k, t_k + h].
-
-So the run takes steps + 1 libcosim steps (the controller steps at t = stop_time too, as in the
-runner; the plant's extra step over [stop_time, stop_time + h] is not recorded). The ``time``
+0) and after each step s (sample s + 1), in libcosim's integer-nanosecond time; the rows take
+them as ``runner.cosim.system`` says (``column_sources``), so the run takes steps + 1 libcosim
+steps (the plant's extra step over [stop_time, stop_time + h] is not recorded). The ``time``
 column is libcosim's time, checked to be exactly k * step_ns ns and written as the double it
 hands the FMUs, ``auvtf.closed_loop.jacobi_time`` (it may differ from k * h by an ulp).
 
@@ -54,7 +46,8 @@ from ..common.times import format_time
 from . import params as P
 from .fmus import sha256_of
 from .master import FmuInfo, LogRecord, RunResult, check_module_cache
-from .osp import ALGORITHM, CONTROLLER, PLANT, RUNNER_SOURCES, SATURATION, Export, export_osp
+from .osp import Export, export_osp
+from .system import ALGORITHM, CONTROLLER, PLANT, column_sources, columns_from_samples
 
 ENGINE = "libcosim"
 ProgressCallback = Callable[[int, int], None]
@@ -276,7 +269,7 @@ def _simulate(export: Export, scenario: Scenario, names: Sequence[str],
     n = scenario.steps
     samples = n + 2
     refs = {inst: {v.name: v.valueReference for v in vs if v.type == "Real"} for inst, vs in variables.items()}
-    sources = _column_sources(names, refs)
+    sources = column_sources(names, refs)
     observed = sorted({(inst, var) for inst, var, _ in sources})
     run = _Execution(export, log)
     try:
@@ -286,29 +279,8 @@ def _simulate(export: Export, scenario: Scenario, names: Sequence[str],
         values = run.samples(refs, observed, samples)
     finally:
         run.release()
-    data = np.empty((n + 1, len(names)), dtype=np.float64)
-    data[:, 0] = [jacobi_time(k, export.step_ns) for k in range(n + 1)]
-    for j, (inst, var, offset) in enumerate(sources, start=1):
-        data[:, j] = values[(inst, var)][offset:offset + n + 1]
+    data = columns_from_samples(names, sources, values, [jacobi_time(k, export.step_ns) for k in range(n + 1)])
     return data, _probe_parameters(export, variables, log), loop_time
-
-
-def _column_sources(names: Sequence[str], refs: Mapping[str, Mapping[str, int]]) -> List[Tuple[str, str, int]]:
-    """Column -> (instance, variable, sample offset) for the columns after ``time`` (module docstring)."""
-    sources: List[Tuple[str, str, int]] = []
-    for name in names[1:]:
-        inst, _, var = name.partition(".")
-        if inst == PLANT:
-            sources.append((PLANT, var, 0))
-        elif inst == CONTROLLER:
-            sources.append((CONTROLLER, var, 1))
-        else:
-            src_inst, src_var = RUNNER_SOURCES[var]
-            sources.append((src_inst, src_var, 1 if src_inst == SATURATION else 0))
-    for inst, var in sorted({(inst, var) for inst, var, _ in sources}):
-        if var not in refs[inst]:
-            raise SimulationError(f"{inst}: the exported FMU has no Real variable {var!r}", instance=inst)
-    return sources
 
 
 class _Execution:

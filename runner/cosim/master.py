@@ -209,7 +209,7 @@ def check_module_cache(path: Path) -> None:
         raise SimulationError(f"cannot read {path}: {exc}") from None
 
 
-class _LogSink:
+class LogSink:
     """The FMI logger callback (shared by both instances): keeps every message, never raises."""
 
     def __init__(self) -> None:
@@ -242,10 +242,10 @@ class _LogSink:
         return None
 
 
-class _Instance:
+class FmuInstance:
     """One FMU instance: model description, raw FMI functions, status bookkeeping."""
 
-    def __init__(self, name: str, path: Path, sink: _LogSink) -> None:
+    def __init__(self, name: str, path: Path, sink: LogSink) -> None:
         self.name = name
         self.path = path
         self.sink = sink
@@ -492,7 +492,7 @@ class _Wiring:
     fault_col: int                           # runner.fault_active, -1 without faults
 
 
-def _wire(plant: _Instance, ctrl: _Instance, spec: Any, col: Mapping[str, int], faults: bool) -> _Wiring:
+def _wire(plant: FmuInstance, ctrl: FmuInstance, spec: Any, col: Mapping[str, int], faults: bool) -> _Wiring:
     """Check the FMUs against the core's signal tables and lay out the loop's transfers."""
     p_out = [plant.variable(s.name, "output").valueReference for s in plant_model.OUTPUTS]
     c_out = [ctrl.variable(s.name, "output").valueReference for s in spec.model.outputs_signals]
@@ -527,7 +527,7 @@ def _wire(plant: _Instance, ctrl: _Instance, spec: Any, col: Mapping[str, int], 
         col.get(FAULT_COLUMN, -1))
 
 
-def _initialize(plant: _Instance, ctrl: _Instance, scenario: Scenario, algorithm: str,
+def _initialize(plant: FmuInstance, ctrl: FmuInstance, scenario: Scenario, algorithm: str,
                 pover: Mapping[str, Any], cover: Mapping[str, Any]) -> Dict[str, Dict[str, Any]]:
     """Instantiate, set the parameters, initialize; the parameters the FMUs then use."""
     for inst in (plant, ctrl):
@@ -560,8 +560,8 @@ class _Run:
     names: Tuple[str, ...]
     data: np.ndarray
     overrides: Dict[str, Dict[str, Any]]
-    instances: Tuple[_Instance, ...]
-    sink: _LogSink
+    instances: Tuple[FmuInstance, ...]
+    sink: LogSink
     faults: Tuple[Fault, ...]
     wall_start: float
     parameters: Dict[str, Dict[str, Any]] = field(default_factory=dict)
@@ -601,9 +601,9 @@ def _simulate(scenario: Scenario, controller: str, controller_params: Optional[M
     spec, pover, cover = _check_request(scenario, controller, controller_params, plant_params, algorithm)
     names = tuple(column_names(controller)) + ((FAULT_COLUMN,) if faults else ())
     col = {name: i for i, name in enumerate(names)}
-    sink = _LogSink()
-    plant = _Instance(PLANT_INSTANCE, fmu_file(PLANT_MODEL, fmu_dir), sink)
-    ctrl = _Instance(CONTROLLER_INSTANCE, fmu_file(spec.fmu_name, fmu_dir), sink)
+    sink = LogSink()
+    plant = FmuInstance(PLANT_INSTANCE, fmu_file(PLANT_MODEL, fmu_dir), sink)
+    ctrl = FmuInstance(CONTROLLER_INSTANCE, fmu_file(spec.fmu_name, fmu_dir), sink)
     plant.step = ctrl.step = scenario.step
     w = _wire(plant, ctrl, spec, col, bool(faults))
     n = scenario.steps
@@ -646,8 +646,8 @@ class _LoopPlan:
     rows), the scenario's signals, the fault injector. Built once by ``_plan_loop``; the loops
     copy what they use into locals."""
 
-    plant: _Instance
-    ctrl: _Instance
+    plant: FmuInstance
+    ctrl: FmuInstance
     inj: Optional[FaultInjector]
     n: int                                   # steps (rows - 1)
     ncols: int
@@ -684,7 +684,7 @@ class _LoopPlan:
     keep: List[Any]                          # the ctypes arrays addressed above
 
 
-def _plan_loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str, data: np.ndarray,
+def _plan_loop(scenario: Scenario, plant: FmuInstance, ctrl: FmuInstance, algorithm: str, data: np.ndarray,
                w: _Wiring, inj: Optional[FaultInjector]) -> _LoopPlan:
     """Preallocate everything the loop touches (nothing is allocated per step but Python floats)."""
     jacobi = algorithm != "gauss-seidel"
@@ -716,7 +716,7 @@ def _plan_loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm:
         fault_col=w.fault_col, cmd_vrs=(w.c_out[cy - w.c0], w.c_out[cz - w.c0]), keep=keep)
 
 
-def _loop(scenario: Scenario, plant: _Instance, ctrl: _Instance, algorithm: str, data: np.ndarray,
+def _loop(scenario: Scenario, plant: FmuInstance, ctrl: FmuInstance, algorithm: str, data: np.ndarray,
           w: _Wiring, progress: Optional[ProgressCallback], inj: Optional[FaultInjector],
           stop: List[bool], rows_done: List[int]) -> None:
     """Step the run into ``data`` (``_plan_loop``, then the algorithm's loop).
