@@ -69,14 +69,25 @@ def text_files() -> Iterable[Tuple[Path, str]]:
 
 
 def headings(path: Path) -> List[str]:
-    """The Markdown headings of a page (text after the #s, outside code blocks)."""
+    """The Markdown headings of a page (text after the #s, outside code blocks); a heading that
+    ends in a parenthetical remark, ``Parameters (checked at ...)``, may also be cited without it."""
     out, fenced = [], False
     for line in path.read_text(encoding="utf-8").splitlines():
         if line.startswith("```"):
             fenced = not fenced
         elif not fenced and re.match(r"#{1,6} ", line):
-            out.append(line.lstrip("#").strip())
+            heading = line.lstrip("#").strip()
+            out.append(heading)
+            short = re.sub(r"\s+\([^()]*\)$", "", heading)
+            if short != heading:
+                out.append(short)
     return out
+
+
+def test_a_heading_is_cited_with_or_without_its_remark(tmp_path):
+    page = tmp_path / "page.md"
+    page.write_text("# Title\n## FMU state (canGetAndSetFMUstate)\n```\n# not a heading\n```\n")
+    assert headings(page) == ["Title", "FMU state (canGetAndSetFMUstate)", "FMU state"]
 
 
 def _span(text: str, name: str) -> Tuple[int, int]:

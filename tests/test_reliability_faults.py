@@ -231,7 +231,8 @@ def test_bad_fault_entries_are_one_line_usage_errors(body, text):
 def test_bundled_example_loads():
     spec = load("faults_example")
     assert [f.kind for f in spec.faults] == ["sensor_dropout", "sensor_noise", "actuator_stuck", "torque_limit",
-                                             "actuator_rate_limit", "disturbance_step", "sensor_bias"]
+                                             "actuator_rate_limit", "disturbance_step", "sensor_bias",
+                                             "actuator_stuck"]
 
 
 # --------------------------------------------------------------------------- recovery after a 20 s fault
