@@ -1,7 +1,7 @@
 """Command line: ``python -m runner build|run|info`` (also the ``auvtf`` console script).
 
     build [--force] [--fmu-dir DIR]
-    run SCENARIO|ARCHIVE.ssp [--controller NAME] [--out DIR] [--set NAME=VALUE ...]
+    run SCENARIO|ARCHIVE.ssp [--controller NAME] [--out DIR] [--force] [--stop-time T] [--set NAME=VALUE ...]
                  [--algorithm gauss-seidel|jacobi|jacobi-direct] [--progress|--no-progress]
                  [--fmu-dir DIR] [--no-build]
     export-osp SCENARIO --out DIR [--controller NAME] [--set NAME=VALUE ...]
@@ -113,9 +113,13 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
     _add_scenario(p, ssp=True)
     p.add_argument("--controller", default=None, choices=list(CONTROLLERS),
                    help="controller FMU to run (default: proposed; an SSP archive names its own)")
-    p.add_argument("--out", default="results", metavar="DIR",
+    p.add_argument("--out", default=RUN_OUT, metavar="DIR",
                    help="results directory; files go to DIR/<scenario>/<controller>.csv|json "
-                        "(default: results)")
+                        f"(default: {RUN_OUT}, beside the study `compare` writes into results/)")
+    p.add_argument("--force", action="store_true",
+                   help="replace a file of a study (a directory with compare's metrics.json) too")
+    p.add_argument("--stop-time", type=float, default=None, metavar="T",
+                   help="shorten the scenario to T seconds (quick checks)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="sets",
                    help="parameter override: controller.NAME=V, plant.NAME=V or a bare NAME "
                         "(repeatable; wins over the scenario file)")
@@ -131,6 +135,39 @@ def _setup_run(p: argparse.ArgumentParser) -> None:
                    help="with --engine libcosim: keep the exported system in DIR")
     _add_progress(p, "bar")
     _add_fmu_options(p)
+
+
+#: Where ``run`` writes by default: beside the study of ``compare`` (``results/``), never into it.
+RUN_OUT = str(Path("results") / "runs")
+
+
+def _check_study_files(args: argparse.Namespace, scenario: str, controller: str) -> None:
+    """Refuse (UsageError) to replace a study's result file without --force: the study's metrics,
+    figures and report were computed from it (``runner.study.study_files``)."""
+    from .cosim.results import result_paths
+    from .study.study_files import study_of
+    if args.force:
+        return
+    for path in result_paths(args.out, scenario, controller):
+        owner = study_of(path) if path.exists() else None
+        if owner is not None:
+            raise UsageError(f"{path} is a result of the study in {owner} (its metrics.json, figures and "
+                             f"report.md were computed from it): write elsewhere (--out; the default is "
+                             f"{RUN_OUT}) or replace it with --force")
+
+
+def _shortened(args: argparse.Namespace, spec: Any) -> Any:
+    """The scenario spec shortened to ``--stop-time`` (the faults that start before it kept)."""
+    import dataclasses
+    if args.stop_time is None:
+        return spec
+    if not (math.isfinite(args.stop_time) and args.stop_time > 0):
+        raise UsageError(f"--stop-time {args.stop_time}: must be > 0")
+    try:
+        sc = dataclasses.replace(spec.scenario, stop_time=args.stop_time)
+    except ValueError as exc:
+        raise UsageError(f"--stop-time {args.stop_time}: {exc}") from None
+    return dataclasses.replace(spec, scenario=sc, faults=tuple(f for f in spec.faults if f.start < sc.stop_time))
 
 
 def _check_writable(directory: Path) -> None:
@@ -247,6 +284,7 @@ def _write_run(result: Any, args: argparse.Namespace) -> Tuple[Path, Path]:
     if args.engine == "libcosim":
         from .cosim import libcosim_engine
         write = libcosim_engine.write_result
+    _check_study_files(args, result.scenario.name, result.controller)
     interrupt.event("writing")
     try:
         interrupt.check()
@@ -288,12 +326,19 @@ def _cmd_run_ssp(args: argparse.Namespace) -> int:
     if bad:
         raise UsageError(f"{args.scenario}: an SSP archive carries its controller, parameters and algorithm "
                          f"(Jacobi): {', '.join(bad)} does not apply")
-    _check_writable(Path(args.out) / ssp.read_ssp(args.scenario).name)
+    from auvtf.registry import CONTROLLERS
+    system = ssp.read_ssp(args.scenario)
+    _check_writable(Path(args.out) / system.name)
+    stem = Path(system.components.get("controller", "")).stem     # early; _write_run checks again
+    for name in (n for n, spec in CONTROLLERS.items() if spec.fmu_name == stem):
+        _check_study_files(args, system.name, name)
+    if args.stop_time is not None and not (math.isfinite(args.stop_time) and args.stop_time > 0):
+        raise UsageError(f"--stop-time {args.stop_time}: must be > 0")
     interrupt.check(BEFORE_RUN)
     show = args.progress if args.progress is not None else sys.stderr.isatty()
     bar = ProgressBar(Path(args.scenario).name) if show else None
     try:
-        result = ssp_engine.run_ssp(args.scenario, bar)
+        result = ssp_engine.run_ssp(args.scenario, bar, args.stop_time)
     except (SimulationError, Interrupted) as exc:
         if bar is not None:
             bar.clear()
@@ -317,9 +362,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if is_ssp_argument(args.scenario):
         return _cmd_run_ssp(args)
 
-    spec = scenarios.load(args.scenario)
+    spec = _shortened(args, scenarios.load(args.scenario))
     controller = args.controller = args.controller or "proposed"
     overrides = _overrides(spec, controller, args.sets)
+    _check_study_files(args, spec.name, controller)
     if args.engine == "libcosim" and spec.faults:
         raise UsageError(f"{spec.source}: [[fault]] entries are injected by the fmpy master; "
                          "--engine libcosim cannot run them")

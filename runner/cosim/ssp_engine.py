@@ -278,8 +278,11 @@ def _prepare(system: SspSystem, directory: Path, sink: LogSink,
     return run, values, archive
 
 
-def run_ssp(path: Path | str, progress: Optional[ProgressCallback] = None) -> RunResult:
+def run_ssp(path: Path | str, progress: Optional[ProgressCallback] = None,
+            stop_time: Optional[float] = None) -> RunResult:
     """Run an SSP archive (module docstring); a RunResult shaped like the fmpy master's.
+
+    ``stop_time`` shortens the archive's experiment (quick checks).
 
     Raises UsageError (what ``read_ssp`` refuses, a system that is not the exported one, a
     parameter the FMUs do not have), SimulationError or Interrupted (with the completed rows as
@@ -289,6 +292,11 @@ def run_ssp(path: Path | str, progress: Optional[ProgressCallback] = None) -> Ru
     system = read_ssp(path)
     with interrupt.flag_for_run() as stop, tempfile.TemporaryDirectory(prefix="auvtf_ssp_") as tmp:
         run, values, archive = _prepare(system, Path(tmp), LogSink(), wall_start)
+        if stop_time is not None:
+            try:
+                run.scenario = replace(run.scenario, stop_time=stop_time)
+            except ValueError as exc:
+                raise UsageError(f"stop time {stop_time!r}: {exc}") from None
         for inst in run.instances.values():
             inst.step = run.scenario.step
         comps: Dict[str, _Component] = {}
