@@ -56,7 +56,8 @@ class ScenarioSignals(FmuBase):
           for a, v in zip(_AXES, _DEFAULT.cos_amp)),
         Parameter("setpoints", None, "setpoint schedule: 'until theta_d psi_d' segments (s, rad, rad) "
                   "separated by ';'; each holds up to and including t = until, the last one after it",
-                  f"800.0 {math.pi / 2!r} 0.0", check=_setpoints_problem),
+                  f"800.0 {math.pi / 2!r} 0.0", check=_setpoints_problem,
+                  admissible="'until theta_d psi_d' segments, 'until' increasing, the last one > 0"),
     )
 
     def on_create(self) -> None:

@@ -6,7 +6,7 @@
                  [--fmu-dir DIR] [--no-build]
     export-osp SCENARIO --out DIR [--controller NAME] [--set NAME=VALUE ...]
     export-ssp SCENARIO [--out FILE] [--force] [--controller NAME] [--set NAME=VALUE ...]
-    info [--fmu-dir DIR]
+    info [--fmu-dir DIR] [--scenario-template]
     validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
     readme [--results DIR] [--bench FILE] [--instructions FILE] [--mutation FILE] [--fuzz FILE]
            [--readme FILE] [--block NAME ...] [--check]
@@ -540,19 +540,43 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------- info
 
 def _setup_info(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario-template", action="store_true",
+                   help="print only a commented scenario file: every key with its default and unit")
     _add_fmu_dir(p)
 
 
-def _cmd_info(args: argparse.Namespace) -> int:
+def _fmu_lines(model: str, path: Path) -> List[str]:
+    """``info``'s lines of one FMU: its variables with causality, type, unit, start value, the
+    range a parameter admits (the FMU's own declaration) and the description."""
     from fmpy import read_model_description
 
+    from .cosim.fmus import admissible_texts
+    if not path.is_file():
+        return [f"  {model}.fmu: not built (run `python -m runner build`)"]
+    try:
+        md = read_model_description(str(path))
+        ranges = admissible_texts(path)
+    except Exception as exc:
+        return [f"  {model}.fmu: unreadable model description: {' '.join(str(exc).split())}"]
+    rows = [("name", "causality", "type", "unit", "start", "range", "description")]
+    for v in md.modelVariables:
+        start = v.start if v.causality in ("input", "parameter") and v.start is not None else ""
+        rows.append((v.name, v.causality or "", v.type, v.unit or v.declaredType and v.declaredType.unit or "",
+                     start, ranges.get(v.name, ""), v.description or ""))
+    return [f"  {model}.fmu  guid {md.guid}  ({md.generationTool or 'unknown tool'})"] + text_table(rows, indent="    ")
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
     from auvtf.registry import CONTROLLERS
 
     from .cosim import scenarios
     from .cosim.fmus import fmu_file
     from .cosim.master import PLANT_MODEL
 
-    lines = ["Scenarios (bundled; or give the path of a .toml file):"]
+    if args.scenario_template:
+        sys.stdout.write(scenarios.template())
+        return 0
+    lines = ["Scenarios (bundled; or give the path of a .toml file; every key: info --scenario-template):"]
     rows = []
     for name in scenarios.bundled_names():
         spec = scenarios.load(name)
@@ -565,21 +589,7 @@ def _cmd_info(args: argparse.Namespace) -> int:
     models = [PLANT_MODEL] + [c.fmu_name for c in CONTROLLERS.values()]
     others = sorted(p.stem for p in fmu_dir.glob("*.fmu") if p.stem not in models)
     for model in models + others:
-        path = fmu_file(model, fmu_dir)
-        if not path.is_file():
-            lines.append(f"  {model}.fmu: not built (run `python -m runner build`)")
-            continue
-        try:
-            md = read_model_description(str(path))
-        except Exception as exc:
-            lines.append(f"  {model}.fmu: unreadable model description: {' '.join(str(exc).split())}")
-            continue
-        lines.append(f"  {model}.fmu  guid {md.guid}  ({md.generationTool or 'unknown tool'})")
-        rows = [("name", "causality", "type", "unit", "description")]
-        for v in md.modelVariables:
-            rows.append((v.name, v.causality or "", v.type, v.unit or v.declaredType and
-                         v.declaredType.unit or "", v.description or ""))
-        lines += text_table(rows, indent="    ")
+        lines += _fmu_lines(model, fmu_file(model, fmu_dir))
     print("\n".join(lines))
     return 0
 
@@ -700,7 +710,8 @@ COMMANDS: Dict[str, Command] = {
                           _setup_export_osp, _cmd_export_osp),
     "export-ssp": Command("write the same system as an SSP 1.0 archive (SystemStructure.ssd, FMUs, .ssv)",
                           _setup_export_ssp, _cmd_export_ssp),
-    "info": Command("list bundled scenarios, controllers and the FMUs' variables", _setup_info, _cmd_info),
+    "info": Command("list bundled scenarios, controllers and the FMUs' variables (units, defaults, ranges)",
+                    _setup_info, _cmd_info),
     "validate": Command("compare a result CSV with a reference, strictly, at the reference's time points",
                         _setup_validate, _cmd_validate),
     "readme": Command("rewrite the README's measured tables from the result files (study, benchmarks)",

@@ -40,7 +40,7 @@ from typing import Tuple
 
 from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .plant import PlantParams, hydro_moments
-from .signals import Signal, Vec2, param
+from .signals import NONNEGATIVE, POSITIVE, Signal, Vec2, param
 from .so3 import Mat3, Vec3
 from .transverse import quaternion_signal
 
@@ -65,10 +65,10 @@ class Comparison1Params(SharedControllerParams):
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
 
 
-    K1_rates: float = param(0.84, "1/s", "kinematic gain on v_R, rate components (K1[0,0], K1[1,1])")
-    K1_alpha: float = param(1.12, "1/s", "kinematic gain on v_R, alpha component (K1[2,2])")
-    K2_y: float = param(74.4, "N.m.s", "pitch rate-error gain K2[0,0]")
-    K2_z: float = param(70.5, "N.m.s", "yaw rate-error gain K2[1,1]")
+    K1_rates: float = param(0.84, "1/s", "kinematic gain on v_R, rate components (K1[0,0], K1[1,1])", bounds=POSITIVE)
+    K1_alpha: float = param(1.12, "1/s", "kinematic gain on v_R, alpha component (K1[2,2])", bounds=POSITIVE)
+    K2_y: float = param(74.4, "N.m.s", "pitch rate-error gain K2[0,0]", bounds=POSITIVE)
+    K2_z: float = param(70.5, "N.m.s", "yaw rate-error gain K2[1,1]", bounds=POSITIVE)
 
     def validate(self) -> None:
         validate_controller_params(self, ("K1_rates", "K1_alpha", "K2_y", "K2_z", "J0_y", "J0_z"))
@@ -117,15 +117,17 @@ class Comparison2Params(SharedControllerParams):
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
 
 
-    K1_rates: float = param(0.294, "1/s", "kinematic gain on v_R, rate components")
-    K1_alpha: float = param(0.392, "1/s", "kinematic gain on v_R, alpha component")
-    K_w: float = param(10.0, "N.m.s", "rate-error gain K_w (times I)")
-    L: float = param(8.0, "1/s", "disturbance observer gain L (times I)")
-    K_chi: float = param(8.0, "1/s", "auxiliary system decay K_chi (times I)")
-    sigma: float = param(1e-3, "1", "auxiliary system dead-zone radius sigma")
-    chi_deadzone: str = param("input", "", "inside |chi| < sigma: 'input' (chi_dot = -K_chi chi + dtau) or 'freeze'")
-    rate_filter_time: float = param(0.2, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
-    dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated")
+    K1_rates: float = param(0.294, "1/s", "kinematic gain on v_R, rate components", bounds=POSITIVE)
+    K1_alpha: float = param(0.392, "1/s", "kinematic gain on v_R, alpha component", bounds=POSITIVE)
+    K_w: float = param(10.0, "N.m.s", "rate-error gain K_w (times I)", bounds=POSITIVE)
+    L: float = param(8.0, "1/s", "disturbance observer gain L (times I)", bounds=POSITIVE)
+    K_chi: float = param(8.0, "1/s", "auxiliary system decay K_chi (times I)", bounds=NONNEGATIVE)
+    sigma: float = param(1e-3, "1", "auxiliary system dead-zone radius sigma", bounds=POSITIVE)
+    chi_deadzone: str = param("input", "", "inside |chi| < sigma: 'input' (chi_dot = -K_chi chi + dtau) or 'freeze'",
+                              choices=CHI_DEADZONE_MODES)
+    rate_filter_time: float = param(0.2, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference",
+                                    bounds=NONNEGATIVE)
+    dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated", bounds=NONNEGATIVE)
 
     def validate(self) -> None:
         validate_controller_params(self, ("K1_rates", "K1_alpha", "K_w", "L", "sigma", "J0_y", "J0_z"),

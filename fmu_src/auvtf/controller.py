@@ -48,7 +48,8 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 
 from . import so3
 from .predictor import DelayPredictor
-from .signals import RATE_SIGNALS, ROTATION_SIGNALS, Signal, Vec2, check_finite, check_range, param
+from .signals import (NONNEGATIVE, POSITIVE, RATE_SIGNALS, ROTATION_SIGNALS, Bounds, Signal, Vec2, check_finite,
+                      check_range, param)
 from .so3 import Mat3, Vec3
 from .transverse import ErrorSignal, TransverseKinematics, validate_eps
 
@@ -86,26 +87,28 @@ class SharedControllerParams:
     """The parameters every controller has (each controller's dataclass extends this one)."""
 
     eps: float = param(0.1, "rad", "abs(eps): magnitude of the transverse parameter, the angle of f(alpha), "
-                       "in (0, 2 pi); its sign is chosen by eps_sign")
+                       "in (0, 2 pi); its sign is chosen by eps_sign", bounds=Bounds(0.0, 2.0 * math.pi))
     eps_sign: str = param("rule", "", "sign of eps: 'rule' (eq. 19: -sgn(theta_d - theta) at every setpoint "
-                          "change), 'positive' or 'negative' (fixed)")
+                          "change), 'positive' or 'negative' (fixed)", choices=EPS_SIGN_MODES)
     alpha_d: float = param(math.pi / 2.0, "rad", "reference of the virtual state alpha")
     alpha0: float = param(0.15, "rad", "initial virtual state alpha(0)")
-    J0_y: float = param(3.45 + 4.88, "kg.m2", "nominal pitch inertia used by the feedforward")
-    J0_z: float = param(3.45 + 4.88, "kg.m2", "nominal yaw inertia used by the feedforward")
+    J0_y: float = param(3.45 + 4.88, "kg.m2", "nominal pitch inertia used by the feedforward", bounds=POSITIVE)
+    J0_z: float = param(3.45 + 4.88, "kg.m2", "nominal yaw inertia used by the feedforward", bounds=POSITIVE)
     substeps: int = param(1, "", "forward-Euler sub-steps of alpha (and of the auxiliary system while "
-                          "saturated) per sample")
-    rate_filter_time: float = param(0.0, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
+                          "saturated) per sample", bounds=Bounds(1, MAX_SUBSTEPS, low_open=False, high_open=False))
+    rate_filter_time: float = param(0.0, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference",
+                                    bounds=NONNEGATIVE)
     delay_steps: int = param(0, "", "communication steps by which the command reaches the plant: 0 "
                              "Gauss-Seidel, 1 Jacobi, 2 Jacobi with a saturation FMU between; > 0 "
-                             "turns the delay predictor on")
+                             "turns the delay predictor on",
+                             bounds=Bounds(0, MAX_DELAY_STEPS, low_open=False, high_open=False))
     predictor_torque_limit: float = param(15.0, "N.m", "actuator limit the delay predictor applies to "
-                                          "the commands still in flight")
+                                          "the commands still in flight", bounds=POSITIVE)
     predictor_filter_time: float = param(0.5, "s", "low-pass time constant of the delay predictor's "
-                                         "unmodelled-moment estimate; 0 = unfiltered")
+                                         "unmodelled-moment estimate; 0 = unfiltered", bounds=NONNEGATIVE)
     rate_command_limit: float = param(0.5, "rad/s", "largest commanded pitch/yaw rate: u = [omega_c, "
                                       "alpha_dot] is scaled down as a whole beyond it (beyond the paper); "
-                                      "0 = no limit (the paper's law)")
+                                      "0 = no limit (the paper's law)", bounds=NONNEGATIVE)
 
 
 def validate_kinematic(substeps: int, rate_filter_time: float) -> None:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence, Tuple
 
 from . import so3
-from .signals import RATE_SIGNALS, ROTATION_SIGNALS, Signal, check_finite, check_range, param
+from .signals import POSITIVE, RATE_SIGNALS, ROTATION_SIGNALS, Signal, check_finite, check_range, param
 from .so3 import Mat3, Quat, Vec3
 
 ROLL_MODES = ("locked", "free")
@@ -32,9 +32,9 @@ class PlantParams:
     Moment coefficients follow Prestero's REMUS model as printed in the paper's appendix.
     """
 
-    Jx: float = param(0.177 + 0.0704, "kg.m2", "roll inertia including added mass (Ixx - K_pdot)")
-    Jy: float = param(3.45 + 4.88, "kg.m2", "pitch inertia including added mass (Iyy - M_qdot)")
-    Jz: float = param(3.45 + 4.88, "kg.m2", "yaw inertia including added mass (Izz - N_rdot)")
+    Jx: float = param(0.177 + 0.0704, "kg.m2", "roll inertia including added mass (Ixx - K_pdot)", bounds=POSITIVE)
+    Jy: float = param(3.45 + 4.88, "kg.m2", "pitch inertia including added mass (Iyy - M_qdot)", bounds=POSITIVE)
+    Jz: float = param(3.45 + 4.88, "kg.m2", "yaw inertia including added mass (Izz - N_rdot)", bounds=POSITIVE)
     u0: float = param(1.5, "m/s", "surge speed, held constant")
     zgW: float = param(3.0, "N.m", "restoring moment coefficient z_g W (z_g = 0.01 m, W = 300 N)")
     K_pp: float = param(-0.13, "N.m.s2", "roll quadratic damping K_p|p|")
@@ -44,8 +44,9 @@ class PlantParams:
     N_ur: float = param(-2.0, "N.s", "yaw linear damping per unit surge speed N_ur")
     rigid_coriolis: float = param(3.3, "kg.m2", "rigid-body p-r / p-q coupling (Izz - Ixx)")
     M_rp: float = param(4.86, "kg.m2", "added-mass p-r / p-q coupling M_rp")
-    roll_mode: str = param("locked", "", "roll degree of freedom: 'locked' (p = 0, paper) or 'free'")
-    max_internal_step: float = param(0.02, "s", "largest RK4 sub-step inside one communication step")
+    roll_mode: str = param("locked", "", "roll degree of freedom: 'locked' (p = 0, paper) or 'free'",
+                           choices=ROLL_MODES)
+    max_internal_step: float = param(0.02, "s", "largest RK4 sub-step inside one communication step", bounds=POSITIVE)
 
     def validate(self) -> None:
         """Raise ValueError naming the first parameter that makes the model meaningless."""

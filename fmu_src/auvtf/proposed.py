@@ -32,7 +32,7 @@ from typing import Tuple
 
 from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .it2fls import EULER_PARTITION, GRAVITY_PARTITION, INPUT_SETS, IntervalType2Fls
-from .signals import Signal, Vec2, check_range, param
+from .signals import NONNEGATIVE, POSITIVE, Bounds, Signal, Vec2, check_range, param
 from .so3 import Mat3, Vec3, euler_zyx
 from .transverse import rho_signal
 
@@ -47,21 +47,26 @@ class ProposedParams(SharedControllerParams):
     its sign rule, alpha, J0, the delay predictor) are ``SharedControllerParams``'.
     """
 
-    k1: float = param(0.7, "1/s", "kinematic gain: rho decays as exp(-k1 t)")
-    k3: float = param(84.0, "N.m.s", "rate-error feedback gain k3 (times I)")
-    A1: float = param(2.0, "1/s", "robust-term filter pole A1 (times I)")
-    B: float = param(1.0, "1", "robust-term input and output gain B (times I)")
-    Gamma: float = param(1.0, "1", "IT2-FLS adaptation gain Gamma")
-    beta: float = param(0.01, "1", "IT2-FLS leakage beta (sigma modification)")
-    K_lam: float = param(0.5, "1/s", "saturation auxiliary system decay K_lambda (times I)")
-    eps_lam: float = param(0.01, "1", "auxiliary system dead zone: lambda frozen below this norm")
+    k1: float = param(0.7, "1/s", "kinematic gain: rho decays as exp(-k1 t)", bounds=POSITIVE)
+    k3: float = param(84.0, "N.m.s", "rate-error feedback gain k3 (times I)",
+                      bounds=POSITIVE, constraint="k3 A1 > B^2")
+    A1: float = param(2.0, "1/s", "robust-term filter pole A1 (times I)", bounds=POSITIVE, constraint="k3 A1 > B^2")
+    B: float = param(1.0, "1", "robust-term input and output gain B (times I)",
+                     bounds=NONNEGATIVE, constraint="k3 A1 > B^2")
+    Gamma: float = param(1.0, "1", "IT2-FLS adaptation gain Gamma", bounds=POSITIVE)
+    beta: float = param(0.01, "1", "IT2-FLS leakage beta (sigma modification)", bounds=NONNEGATIVE)
+    K_lam: float = param(0.5, "1/s", "saturation auxiliary system decay K_lambda (times I)", bounds=NONNEGATIVE)
+    eps_lam: float = param(0.01, "1", "auxiliary system dead zone: lambda frozen below this norm", bounds=POSITIVE)
     lambda0_y: float = param(1.0, "1", "initial auxiliary state lambda_y(0)")
     lambda0_z: float = param(1.0, "1", "initial auxiliary state lambda_z(0)")
-    width_ratio: float = param(0.6, "1", "IT2-FLS lower/upper membership width ratio kappa")
+    width_ratio: float = param(0.6, "1", "IT2-FLS lower/upper membership width ratio kappa",
+                               bounds=Bounds(0.0, 1.0, high_open=False))
     fls_seed: int = param(1, "", "seed of the uniform random Theta(0)")
-    fls_inputs: str = param("gravity", "", "IT2-FLS inputs: 'gravity' [p,q,r,g_x,g_y] or 'euler' [p,q,r,phi,theta]")
-    rate_filter_time: float = param(0.5, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference")
-    dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated")
+    fls_inputs: str = param("gravity", "", "IT2-FLS inputs: 'gravity' [p,q,r,g_x,g_y] or 'euler' [p,q,r,phi,theta]",
+                            choices=INPUT_SETS)
+    rate_filter_time: float = param(0.5, "s", "low-pass time constant on d/dt(omega_c); 0 = raw difference",
+                                    bounds=NONNEGATIVE)
+    dtau_tol: float = param(1e-9, "N.m", "|tau_applied - tau_cmd| above this counts as saturated", bounds=NONNEGATIVE)
 
     def validate(self) -> None:
         """Raise ValueError naming the first parameter outside its admissible range."""

@@ -38,9 +38,53 @@ RATE_SIGNALS: Tuple[Signal, ...] = (
 )
 
 
-def param(default: Any, unit: str, description: str) -> Any:
-    """A dataclass field that documents a model parameter (exported as an FMU parameter)."""
-    return field(default=default, metadata={"unit": unit, "description": description})
+@dataclass(frozen=True)
+class Bounds:
+    """The admissible interval of a numeric parameter, as its ``validate()`` enforces it (declared
+    for documentation: ``python -m runner info``; ``tests/test_param_ranges.py`` holds every
+    declaration to what ``validate()`` accepts)."""
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = True
+    high_open: bool = True
+
+    def text(self) -> str:
+        """``(0, inf)``, ``[1, 1000]``, ``(0, 2 pi)``: the interval as the messages write it."""
+        def num(x: float) -> str:
+            return "2 pi" if x == 2.0 * math.pi else ("-inf" if x == -math.inf else "inf" if x == math.inf
+                                                      else f"{x:g}")
+        lo = "(" if self.low_open or math.isinf(self.low) else "["
+        hi = ")" if self.high_open or math.isinf(self.high) else "]"
+        return f"{lo}{num(self.low)}, {num(self.high)}{hi}"
+
+
+#: The two intervals most parameters have.
+POSITIVE = Bounds(0.0)
+NONNEGATIVE = Bounds(0.0, low_open=False)
+
+
+def param(default: Any, unit: str, description: str, *, bounds: Bounds | None = None,
+          choices: Tuple[str, ...] | None = None, constraint: str = "") -> Any:
+    """A dataclass field that documents a model parameter (exported as an FMU parameter): its
+    unit, description and what ``validate()`` admits (``bounds``, ``choices`` and a
+    ``constraint`` on several parameters, as text); no bounds and no choices = any finite value."""
+    return field(default=default, metadata={"unit": unit, "description": description, "bounds": bounds,
+                                            "choices": choices, "constraint": constraint})
+
+
+def admissible(f: Field) -> str:
+    """What a documented parameter admits, as one line: its interval or its choices, and its
+    constraint with other parameters."""
+    meta = f.metadata
+    if meta.get("choices"):
+        text = " | ".join(meta["choices"])
+    elif meta.get("bounds") is not None:
+        text = meta["bounds"].text()
+    else:
+        text = {"float": "any finite value", "int": "any integer", "str": "any text"}.get(
+            getattr(f.type, "__name__", f.type), "any")
+    return f"{text}; {meta['constraint']}" if meta.get("constraint") else text
 
 
 def parameter_fields(params_type: type) -> Iterator[Field]:

@@ -38,6 +38,9 @@ variables in ``VARIABLES``::
 
 * Type follows the start value (float/int -> Real, bool -> Boolean, str -> String) unless
   ``type="Integer"`` is given.  Real variables need a unit from :data:`UNITS`; others take None.
+* What a parameter admits is written into the modelDescription (a ``Tool`` annotation of the
+  ScalarVariable, ``Admissible text="(0, inf)"``): ``admissible=`` if given (the core's
+  declarations, checked by the core's ``validate()``), else the glue's own bounds or choices.
 * Parameter checks: ``gt/ge/lt/le`` bounds, ``choices``, ``check(value) -> reason | None``;
   Real parameters must be finite.  ``range_text`` replaces the generated bound text in messages,
   e.g. ``Parameter("eps", "rad", "...", 0.05, gt=0, lt=2*pi, range_text="(0, 2*pi)")`` rejects
@@ -126,6 +129,7 @@ __all__ = [
     "GUID_NAMESPACE",
     "SOURCE_DIGEST_ENV",
     "GENERATION_DATE_ENV",
+    "ADMISSIBLE_TOOL",
     "generation_date",
     "Var",
     "Input",
@@ -175,6 +179,8 @@ SOURCE_DIGEST_ENV = "AUVTF_FMI_SOURCE_DIGEST"
 #: (ISO 8601, UTC); without it ``SOURCE_DATE_EPOCH`` (seconds) is used, else none is written.
 GENERATION_DATE_ENV = "AUVTF_FMI_GENERATION_DATE"
 
+#: The tool name of the per-parameter annotation that says what a parameter admits.
+ADMISSIBLE_TOOL = "auvtf_fmi"
 #: Marker and layout version of the FMU state dict (and of its serialized JSON).
 STATE_FORMAT = "auvtf_fmi.fmu_state"
 STATE_VERSION = 1
@@ -253,6 +259,7 @@ class Var:
     choices: Optional[tuple] = None
     check: Optional[Callable[[Any], Optional[str]]] = None
     range_text: Optional[str] = None
+    admissible: Optional[str] = None
 
     def __post_init__(self) -> None:
         """Reject inconsistent declarations at class-creation (= build) time."""
@@ -330,8 +337,29 @@ class Var:
                 return f"check failed: {type(exc).__name__}: {exc}"
         return None
 
+    def admissible_text(self) -> Optional[str]:
+        """What a parameter admits, as one line: ``admissible`` if declared, else its choices or
+        interval (``(0, inf)``), else "any finite value" (Real) / "any integer" / "any text"
+        without checks; None with only a ``check``."""
+        if self.admissible:
+            return self.admissible
+        if self.choices:
+            return " | ".join(fmt_value(c).strip("'") for c in self.choices)
+        lo = self.gt if self.gt is not None else self.ge
+        hi = self.lt if self.lt is not None else self.le
+        if lo is not None or hi is not None:
+            return (("(" if lo is None or self.gt is not None else "[")
+                    + ("-inf" if lo is None else fmt_value(float(lo))) + ", "
+                    + ("inf" if hi is None else fmt_value(float(hi)))
+                    + (")" if hi is None or self.lt is not None else "]"))
+        if self.check is None:
+            return {"Real": "any finite value", "Integer": "any integer", "Boolean": "true | false"}.get(
+                self.type, "any text")
+        return None
+
     def to_xml(self, vr: int) -> Element:
-        """The ScalarVariable element, with unit, start and inclusive bounds."""
+        """The ScalarVariable element, with unit, start, inclusive bounds and, for a parameter,
+        what it admits (a tool annotation, ``<Tool name="auvtf_fmi"><Admissible text=.../>``)."""
         attrib = {"name": self.name, "valueReference": str(vr), "description": self.description,
                   "causality": self.causality, "variability": self.variability}
         if self.initial is not None:
@@ -349,6 +377,10 @@ class Var:
             tattr["start"] = (repr(s) if self.type == "Real" else
                               ("true" if s else "false") if self.type == "Boolean" else str(s))
         SubElement(sv, self.type, tattr)
+        text = self.admissible_text() if self.causality == "parameter" else None
+        if text:
+            tool = SubElement(SubElement(sv, "Annotations"), "Tool", {"name": ADMISSIBLE_TOOL})
+            SubElement(tool, "Admissible", {"text": text})
         return sv
 
 
@@ -385,11 +417,12 @@ def Parameter(name: str, unit: Optional[str], description: str, start: Any, *,
               choices: Optional[Iterable[Any]] = None,
               check: Optional[Callable[[Any], Optional[str]]] = None,
               range_text: Optional[str] = None, tunable: bool = False,
-              type: Optional[str] = None) -> Var:
-    """A fixed (or tunable) parameter with optional bounds, choices and custom check."""
+              type: Optional[str] = None, admissible: Optional[str] = None) -> Var:
+    """A fixed (or tunable) parameter with optional bounds, choices and custom check
+    (``admissible``: what it admits, as text, where the glue does not check it itself)."""
     return Var(name, "parameter", unit, description, start, _infer_type(start, type),
                "tunable" if tunable else "fixed", None, gt, ge, lt, le,
-               tuple(choices) if choices is not None else None, check, range_text)
+               tuple(choices) if choices is not None else None, check, range_text, admissible)
 
 
 def _plain(x: Any) -> Any:

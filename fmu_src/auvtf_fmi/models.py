@@ -21,7 +21,7 @@ from auvtf import plant as plant_model
 from auvtf.controller import INPUTS as CONTROLLER_INPUTS
 from auvtf.controller import SampledAttitudeController
 from auvtf.registry import ControllerSpec
-from auvtf.signals import Signal, parameter_fields
+from auvtf.signals import Signal, admissible, parameter_fields
 
 from .base import FmuBase, Input, Output, Parameter, Var, fmt_value, state_mismatch
 from .inputs import ROTATION_EXACT, ROTATION_REPAIRABLE, rotation_input
@@ -38,12 +38,14 @@ PLANT_INITIAL = (
 
 
 def parameters_from(params_type: type) -> Tuple[Var, ...]:
-    """One FMU parameter per documented field of a core parameter dataclass."""
+    """One FMU parameter per documented field of a core parameter dataclass (what it admits as
+    the core declares it; the core's ``validate()`` checks it at initialization)."""
     out = []
     for f in parameter_fields(params_type):
         unit = f.metadata["unit"] or None
         kind = "Integer" if f.type in (int, "int") else None
-        out.append(Parameter(f.name, unit, f.metadata["description"], f.default, type=kind))
+        out.append(Parameter(f.name, unit, f.metadata["description"], f.default, type=kind,
+                             admissible=admissible(f)))
     return tuple(out)
 
 

@@ -88,6 +88,25 @@ _KEYS: Dict[str, Tuple[str, ...]] = {
 }
 _REQUIRED: Dict[str, Tuple[str, ...]] = {"actuator_stuck": ("axis",), "actuator_rate_limit": ("axis", "rate"),
                                          "torque_limit": ("limit",), "disturbance_step": ("torque",)}
+#: Every key of a ``[[fault]]`` table as the scenario template shows it (``runner.cosim.scenarios
+#: .template``): unit, an example value, its default ("required" where a kind needs it) and what it does.
+KEY_DOCS: Dict[str, Tuple[str, Any, str, str]] = {
+    "kind": ("", "sensor_dropout", "required", "one of " + " | ".join(KINDS)),
+    "start": ("s", 300.0, "required", "start of the window, 0 <= start < stop_time"),
+    "duration": ("s", 20.0, "to the end of the run", "length of the window, > 0"),
+    "signals": ("", "all", "all", "sensor_dropout, sensor_nan: " + " | ".join(SIGNALS)),
+    "attitude_std_deg": ("deg", 0.1, "0", "sensor_noise: attitude noise std, >= 0 (rotation vector, body axes)"),
+    "omega_std_deg_s": ("deg/s", 0.05, "0", "sensor_noise: rate noise std, >= 0"),
+    "seed": ("", 0, "0", "sensor_noise: seed of the noise (random.Random), >= 0"),
+    "attitude_bias_deg": ("deg", [0.0, 1.0, 0.0], "[0, 0, 0]", "sensor_bias: attitude bias (rotation vector, body axes)"),
+    "omega_bias_deg_s": ("deg/s", [0.0, 0.05, 0.0], "[0, 0, 0]", "sensor_bias: rate bias"),
+    "axis": ("", "pitch", "both (required for the actuator kinds)", "actuator_stuck, actuator_rate_limit: "
+             + " | ".join(AXES)),
+    "value": ("N.m", 5.0, "the torque applied over the interval before the fault", "actuator_stuck: the stuck torque"),
+    "rate": ("N.m/s", 2.0, "required", "actuator_rate_limit: largest rate of change, > 0"),
+    "limit": ("N.m", 5.0, "required", "torque_limit: the reduced limit, > 0 (the smaller one applies)"),
+    "torque": ("N.m", [0.0, 2.0, 0.0], "required", "disturbance_step: torque added, [roll, pitch, yaw]"),
+}
 
 
 @dataclass(frozen=True)

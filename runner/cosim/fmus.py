@@ -10,7 +10,7 @@ import hashlib
 import importlib
 import sys
 from pathlib import Path
-from typing import Any, Callable, List, Optional
+from typing import Any, Callable, Dict, List, Optional
 
 from ..common.errors import BuildFailed, UsageError
 
@@ -28,6 +28,27 @@ def default_fmu_dir() -> Path:
 def fmu_file(model: str, fmu_dir: Optional[Path] = None) -> Path:
     """``<fmu_dir>/<model>.fmu``."""
     return Path(fmu_dir if fmu_dir is not None else default_fmu_dir()) / f"{model}.fmu"
+
+
+#: The tool of the per-parameter annotation saying what a parameter admits (``auvtf_fmi.base``'s
+#: ADMISSIBLE_TOOL; kept in sync by name: the runner never imports the FMU glue).
+ADMISSIBLE_TOOL = "auvtf_fmi"
+
+
+def admissible_texts(path: Path) -> Dict[str, str]:
+    """Parameter name -> what it admits (``(0, inf)``, ``rule | positive | negative``), as the
+    FMU's modelDescription declares it (a ``Tool`` annotation of each ScalarVariable)."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    out: Dict[str, str] = {}
+    for sv in root.iter("ScalarVariable"):
+        for tool in sv.iterfind("Annotations/Tool"):
+            found = tool.find("Admissible")
+            if tool.get("name") == ADMISSIBLE_TOOL and found is not None:
+                out[sv.get("name", "")] = found.get("text", "")
+    return out
 
 
 def sha256_of(path: Path) -> str:

@@ -3,38 +3,26 @@
 A SCENARIO argument is either the name of a bundled scenario (``runner/cosim/scenarios/<name>.toml``:
 ``scenario1``, ``scenario2``, the paper's Sec. 4 experiments) or the path of a ``.toml`` file.
 
-Schema (angles in degrees, as the key names say; everything else SI)::
+The keys are declared here (``TOP_KEYS``, ``TABLE_KEYS``, ``SETPOINT_KEYS``, ``DISTURBANCE_KEYS``:
+kind, unit, default or required, meaning; the ``[plant]`` and ``[controller]`` tables take the
+parameters of ``auvtf.plant.PlantParams`` and of each controller, ``[[fault]]`` the keys of
+``runner.cosim.faults``), and the parser reads the file by these declarations. ``template()``
+writes them out as a commented scenario file with every key, its default and its unit
+(``python -m runner info --scenario-template``), which loads as Scenario 1 with a name of its
+own. In short (angles in degrees, as the key names say; everything else SI)::
 
-    name = "scenario1"            # required; results go to <out>/<name>/ (letters, digits, _ . -)
-    description = "..."           # optional, default ""
-    stop_time = 800.0             # required, s
-    step = 0.1                    # required, s: communication step h (time grid t_k = k h)
-    torque_limit = 15.0           # required, N.m: saturation of tau_y and tau_z
-    phi0_deg = 0.0                # optional initial attitude (Z-Y-X Euler angles), deg, default 0
-    theta0_deg = 0.0
-    psi0_deg = 0.0
-    omega_x0_deg_s = 0.0          # optional initial body rates, deg/s, default 0
-    omega_y0_deg_s = 0.0
-    omega_z0_deg_s = 0.0
-
-    [[setpoint]]                  # required, one or more, 'until' increasing
-    until = 800.0                 # s: hold this setpoint up to and including t = until
-    theta_d_deg = 90.0            # deg
-    psi_d_deg = 0.0               # deg
-
-    [disturbance]                 # required: tau_d(t) = sin_amp sin(w t) + cos_amp cos(w t)
-    omega_over_pi = 0.02          # w / pi (exactly one of omega_over_pi and omega, rad/s)
-    sin_amp = [-0.1, 0.2, -0.2]   # N.m, (roll, pitch, yaw)
-    cos_amp = [0.2, -0.3, 0.1]    # N.m
-
-    [plant]                       # optional: PlantParams overrides, e.g. u0 = 1.2
-    [controller]                  # optional: overrides for whichever controller runs, e.g. eps = 0.05
-    [controller.proposed]         # optional: overrides for one controller only (wins over [controller])
-
-    [[fault]]                     # optional, zero or more: faults injected by the runner between
-    kind = "sensor_dropout"       # the FMUs (kinds, keys and semantics: runner/cosim/faults.py)
-    start = 300.0                 # s
-    duration = 20.0               # s, optional (default: to the end)
+    name = "scenario1"            # results go to <out>/<name>/
+    stop_time = 800.0             # s
+    step = 0.1                    # s
+    torque_limit = 15.0           # N.m
+    [[setpoint]]                  # one or more, 'until' increasing
+    until = 800.0                 # s
+    theta_d_deg = 90.0
+    psi_d_deg = 0.0
+    [disturbance]                 # tau_d(t) = sin_amp sin(w t) + cos_amp cos(w t)
+    omega_over_pi = 0.02
+    sin_amp = [-0.1, 0.2, -0.2]
+    cos_amp = [0.2, -0.3, 0.1]
 
 Unknown keys, wrong types and unknown parameter names are errors (``UsageError``, one line
 naming the file, the table and the key); numbers may be written as integers. After the setpoint
@@ -44,6 +32,8 @@ over the file's tables.
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 import re
 import tomllib
@@ -62,11 +52,52 @@ from . import params as P
 BUNDLED_DIR = Path(__file__).resolve().parent / "scenarios"
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
-_TOP_KEYS = ("name", "description", "stop_time", "step", "torque_limit", "phi0_deg", "theta0_deg",
-             "psi0_deg", "omega_x0_deg_s", "omega_y0_deg_s", "omega_z0_deg_s", "setpoint",
-             "disturbance", "plant", "controller", "fault")
-_SETPOINT_KEYS = ("until", "theta_d_deg", "psi_d_deg")
-_DISTURBANCE_KEYS = ("omega", "omega_over_pi", "sin_amp", "cos_amp")
+#: The default of a key that must be given.
+REQUIRED: Any = type("Required", (), {"__repr__": lambda self: "REQUIRED"})()
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a scenario file: its TOML kind, unit, meaning and default (``REQUIRED``)."""
+
+    name: str
+    kind: str
+    unit: str
+    description: str
+    default: Any = REQUIRED
+
+
+_EULER = {"phi": "roll", "theta": "pitch", "psi": "yaw"}
+TOP_KEYS: Tuple[Key, ...] = (
+    Key("name", "string", "", "results go to <out>/<name>/ (letters, digits, _ . -)"),
+    Key("description", "string", "", "one line on what the scenario is", ""),
+    Key("stop_time", "number", "s", "duration, a whole number of steps"),
+    Key("step", "number", "s", "communication step h (time grid t_k = k h)"),
+    Key("torque_limit", "number", "N.m", "saturation of tau_y and tau_z, > 0"),
+) + tuple(Key(f"{a}0_deg", "number", "deg", f"initial {w} (Z-Y-X Euler angle)", 0.0) for a, w in _EULER.items()) \
+  + tuple(Key(f"omega_{x}0_deg_s", "number", "deg/s", f"initial body rate {x}", 0.0) for x in "xyz")
+TABLE_KEYS: Tuple[Key, ...] = (
+    Key("setpoint", "array of tables", "", "one or more [[setpoint]], 'until' increasing; the last holds after it"),
+    Key("disturbance", "table", "", "tau_d(t) = sin_amp sin(w t) + cos_amp cos(w t), per axis (roll, pitch, yaw)"),
+    Key("plant", "table", "", "PlantParams overrides", {}),
+    Key("controller", "table", "", "overrides for whichever controller runs; [controller.<name>] for one "
+                                   "controller only (wins over [controller])", {}),
+    Key("fault", "array of tables", "", "faults the runner injects between the FMUs (runner/cosim/faults.py)", ()),
+)
+SETPOINT_KEYS: Tuple[Key, ...] = (
+    Key("until", "number", "s", "hold this setpoint up to and including t = until"),
+    Key("theta_d_deg", "number", "deg", "pitch setpoint (Z-Y-X Euler angle)"),
+    Key("psi_d_deg", "number", "deg", "yaw setpoint (Z-Y-X Euler angle)"),
+)
+DISTURBANCE_KEYS: Tuple[Key, ...] = (
+    Key("omega", "number", "rad/s", "angular frequency w (exactly one of omega and omega_over_pi)", None),
+    Key("omega_over_pi", "number", "1", "w / pi (exactly one of omega and omega_over_pi)", None),
+    Key("sin_amp", "vec3", "N.m", "amplitudes of sin(w t), (roll, pitch, yaw)"),
+    Key("cos_amp", "vec3", "N.m", "amplitudes of cos(w t), (roll, pitch, yaw)"),
+)
+_TOP_KEYS = tuple(k.name for k in TOP_KEYS + TABLE_KEYS)
+_SETPOINT_KEYS = tuple(k.name for k in SETPOINT_KEYS)
+_DISTURBANCE_KEYS = tuple(k.name for k in DISTURBANCE_KEYS)
 
 
 @dataclass(frozen=True)
@@ -154,6 +185,11 @@ class _Parser:
             if key not in allowed:
                 raise self.error(table, f"unknown key {key!r} (allowed: {', '.join(allowed)})")
 
+    def value(self, doc: Mapping[str, Any], key: Key, table: str) -> Any:
+        """A declared key's value (its default if absent and not required)."""
+        return self.get(doc, key.name, key.kind, table, None if key.default is REQUIRED else key.default,
+                        required=key.default is REQUIRED)
+
     def get(self, doc: Mapping[str, Any], key: str, kind: str, table: str,
             default: Any = None, required: bool = True) -> Any:
         if key not in doc:
@@ -191,21 +227,18 @@ class _Parser:
     def parse(self, doc: Mapping[str, Any]) -> ScenarioSpec:
         top = "[top level]"
         self.keys(doc, _TOP_KEYS, top)
-        name = self.get(doc, "name", "string", top)
+        v = {k.name: self.value(doc, k, top) for k in TOP_KEYS}
+        name, stop_time, step = v["name"], v["stop_time"], v["step"]
         if not _NAME_RE.match(name):
             raise self.error(top, f"key 'name': {name!r} is not usable as a directory name "
                                   "(letters, digits, '_', '.', '-')")
-        description = self.get(doc, "description", "string", top, "", required=False)
-        stop_time = self.get(doc, "stop_time", "number", top)
-        step = self.get(doc, "step", "number", top)
-        torque_limit = self.get(doc, "torque_limit", "number", top)
-        euler = tuple(math.radians(self.get(doc, k, "number", top, 0.0, required=False))
-                      for k in ("phi0_deg", "theta0_deg", "psi0_deg"))
-        omega = tuple(math.radians(self.get(doc, k, "number", top, 0.0, required=False))
-                      for k in ("omega_x0_deg_s", "omega_y0_deg_s", "omega_z0_deg_s"))
+        euler = tuple(math.radians(v[f"{a}0_deg"]) for a in _EULER)
+        omega = tuple(math.radians(v[f"omega_{x}0_deg_s"]) for x in "xyz")
+        tables = {k.name: k for k in TABLE_KEYS}
         setpoints = tuple(self.setpoint(i, seg) for i, seg in
-                          enumerate(self.get(doc, "setpoint", "array of tables", top)))
-        disturbance = self.disturbance(self.get(doc, "disturbance", "table", top))
+                          enumerate(self.value(doc, tables["setpoint"], top)))
+        disturbance = self.disturbance(self.value(doc, tables["disturbance"], top))
+        description, torque_limit = v["description"], v["torque_limit"]
         try:
             scenario = Scenario(name, stop_time, setpoints, step=step, torque_limit=torque_limit,
                                 disturbance=disturbance, initial_euler=euler,  # type: ignore[arg-type]
@@ -215,31 +248,26 @@ class _Parser:
         if abs(scenario.steps * step - stop_time) > 1e-9 * stop_time:
             raise self.error(top, f"stop_time = {stop_time!r} is not a whole number of steps "
                                   f"of {step!r} s")
-        plant = self.overrides(self.get(doc, "plant", "table", top, {}, required=False),
-                               PlantParams, "[plant]")
+        plant = self.overrides(self.value(doc, tables["plant"], top), PlantParams, "[plant]")
         P.validate(PlantParams, plant, f"{self.source}: [plant]: ")
-        generic, by_name = self.controller(self.get(doc, "controller", "table", top, {}, required=False))
+        generic, by_name = self.controller(self.value(doc, tables["controller"], top))
         faults = F.parse(doc["fault"], self.source, scenario) if "fault" in doc else ()
         return ScenarioSpec(scenario, self.source, plant, generic, by_name, faults)
 
     def setpoint(self, index: int, seg: Mapping[str, Any]) -> SetpointSegment:
         table = f"[[setpoint]] #{index + 1}"
         self.keys(seg, _SETPOINT_KEYS, table)
-        return SetpointSegment(self.get(seg, "until", "number", table),
-                               math.radians(self.get(seg, "theta_d_deg", "number", table)),
-                               math.radians(self.get(seg, "psi_d_deg", "number", table)))
+        until, theta_d, psi_d = (self.value(seg, k, table) for k in SETPOINT_KEYS)
+        return SetpointSegment(until, math.radians(theta_d), math.radians(psi_d))
 
     def disturbance(self, doc: Mapping[str, Any]) -> SinusoidalDisturbance:
         table = "[disturbance]"
         self.keys(doc, _DISTURBANCE_KEYS, table)
         if ("omega" in doc) == ("omega_over_pi" in doc):
             raise self.error(table, "give exactly one of 'omega' (rad/s) and 'omega_over_pi'")
-        if "omega" in doc:
-            w = self.get(doc, "omega", "number", table)
-        else:
-            w = self.get(doc, "omega_over_pi", "number", table) * math.pi
-        return SinusoidalDisturbance(w, self.get(doc, "sin_amp", "vec3", table),
-                                     self.get(doc, "cos_amp", "vec3", table))
+        v = {k.name: self.value(doc, k, table) for k in DISTURBANCE_KEYS}
+        w = v["omega"] if "omega" in doc else v["omega_over_pi"] * math.pi
+        return SinusoidalDisturbance(w, v["sin_amp"], v["cos_amp"])
 
     def overrides(self, doc: Mapping[str, Any], ptype: type, table: str) -> Dict[str, Any]:
         where = f"{self.source}: {table}: "
@@ -268,3 +296,92 @@ class _Parser:
                                      f"{self.source}: [controller]: ") for n in candidates]
             generic[key] = checked[0]
         return generic, by_name
+
+
+# ------------------------------------------------------------------------------------ template
+
+def _toml(value: Any) -> str:
+    """A TOML value: booleans, numbers (``repr``: read back exactly), strings, arrays."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml(v) for v in value) + "]"
+    return json.dumps(str(value))
+
+
+def _line(assignment: str, comment: str, commented: bool = False) -> str:
+    text = ("# " if commented else "") + assignment
+    return f"{text:<32} # {comment}" if comment else text
+
+
+def _key_lines(keys: Tuple[Key, ...], examples: Mapping[str, Any], commented: Tuple[str, ...] = ()) -> List[str]:
+    """One line per declared key: its example (or default) value, unit, default and meaning."""
+    out = []
+    for k in keys:
+        value = examples.get(k.name, k.default)
+        default = "required" if k.default is REQUIRED else ("optional" if k.default is None
+                                                              else f"default {_toml(k.default)}")
+        unit = f"{k.unit}, " if k.unit else ""
+        out.append(_line(f"{k.name} = {_toml(value)}", f"{unit}{default}: {k.description}",
+                         commented=k.name in commented))
+    return out
+
+
+def _parameter_lines(fields_of: Any, skip: Tuple[str, ...] = ()) -> List[str]:
+    """A commented line per documented parameter: its default, unit, admissible range, meaning."""
+    from auvtf.signals import admissible, parameter_fields
+    out = []
+    for f in parameter_fields(fields_of):
+        if f.name not in skip:
+            unit = f"{f.metadata['unit']}, " if f.metadata["unit"] else ""
+            out.append(_line(f"{f.name} = {_toml(f.default)}", f"{unit}{admissible(f)}: {f.metadata['description']}",
+                             commented=True))
+    return out
+
+
+def _fault_lines() -> List[str]:
+    """The ``[[fault]]`` table, commented: every key of every kind with unit, default, meaning."""
+    out = ["", _line("[[fault]]", next(k.description for k in TABLE_KEYS if k.name == "fault")
+                     + "; zero or more, the keys of its kind", commented=True)]
+    for key, (unit, example, default, text) in F.KEY_DOCS.items():
+        u = f"{unit}, " if unit else ""
+        out.append(_line(f"{key} = {_toml(example)}", f"{u}{'' if default == 'required' else 'default '}"
+                         f"{default}: {text}", commented=True))
+    return out
+
+
+def template() -> str:
+    """A commented scenario file with every key, its default and unit (module docstring): the
+    required keys hold Scenario 1's values, the optional ones their defaults, the parameter
+    tables every parameter (commented out, at its default) with its admissible range."""
+    from auvtf.controller import SharedControllerParams
+    from auvtf.scenario import paper_scenario
+    sc = paper_scenario(1)
+    seg, dist = sc.setpoints[0], sc.disturbance
+    lines = ["# A scenario file (python -m runner run FILE.toml), written by python -m runner info",
+             "# --scenario-template: every key with its unit, its default (or 'required') and what it",
+             "# means; the values are Scenario 1's. Angles in degrees as the key names say, everything",
+             "# else SI. Commented lines show a default or an optional key; uncomment to set it.", ""]
+    lines += _key_lines(TOP_KEYS, {"name": "my_scenario", "description": sc.description, "stop_time": sc.stop_time,
+                                   "step": sc.step, "torque_limit": sc.torque_limit})
+    tables = {k.name: k for k in TABLE_KEYS}
+    lines += ["", _line("[[setpoint]]", tables["setpoint"].description)]
+    lines += _key_lines(SETPOINT_KEYS, {"until": seg.until, "theta_d_deg": math.degrees(seg.theta_d),
+                                        "psi_d_deg": math.degrees(seg.psi_d)})
+    lines += ["", _line("[disturbance]", tables["disturbance"].description)]
+    lines += _key_lines(DISTURBANCE_KEYS, {"omega": dist.omega, "omega_over_pi": dist.omega / math.pi,
+                                           "sin_amp": list(dist.sin_amp), "cos_amp": list(dist.cos_amp)},
+                        commented=("omega",))
+    lines += ["", _line("[plant]", tables["plant"].description + " (range: what each admits)")]
+    lines += _parameter_lines(PlantParams)
+    lines += ["", _line("[controller]", tables["controller"].description + "; the parameters all three have, "
+                        "at their shared default (a controller's own default is in its table)")]
+    lines += _parameter_lines(SharedControllerParams)
+    shared = {f.name: f.default for f in dataclasses.fields(SharedControllerParams)}
+    for name, spec in CONTROLLERS.items():
+        same = tuple(f.name for f in dataclasses.fields(spec.params) if shared.get(f.name, f) == f.default)
+        lines += ["", _line(f"[controller.{name}]", f"{spec.summary}; its own parameters and defaults")]
+        lines += _parameter_lines(spec.params, skip=same)
+    return "\n".join(lines + _fault_lines()) + "\n"
