@@ -13,7 +13,9 @@ this order:
   FMU shipping are measured apart, once);
 - **overhead**: (wall time per task on 1 worker - bare run) / bare run: everything the engine adds
   to a run (scheduling, transfer of the task and of its outcome, collection, running in a worker
-  thread); also split as wall per task - the task's own time measured inside the worker;
+  thread); also split into the part outside the task (wall per task - the task's own time measured
+  inside the worker), the part inside it (the task's time - the bare run) and the idle time of a
+  worker between two of its tasks;
 - **memory**: every worker's resident set after the tasks and its peak (``ru_maxrss``).
 
 Scaling = 2-worker throughput / 1-worker throughput. Medians over the repeats (the configurations
@@ -106,7 +108,12 @@ def engine_batch(engine: Engine, n: int, tag: str) -> Dict[str, Any]:
     bad = [o["message"] for o in outcomes if o["status"] != "ok"]
     if bad:
         raise RuntimeError(f"benchmark runs failed: {bad[:3]}")
+    gaps = []
+    for worker in {o["worker"] for o in outcomes}:
+        mine = sorted((o for o in outcomes if o["worker"] == worker), key=lambda o: o["started"])
+        gaps += [b["started"] - a["finished"] for a, b in zip(mine, mine[1:])]
     return {"tasks": n, "wall_s": wall, "task_time_s": statistics.median(o["task_time"] for o in outcomes),
+            "gap_s": statistics.median(gaps) if gaps else 0.0,
             "throughput_runs_per_s": n / wall, "memory": list(engine.client.run(_worker_memory).values())}
 
 
@@ -128,6 +135,7 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
     scaling = [b["throughput_runs_per_s"] / a["throughput_runs_per_s"] for a, b in zip(one, two)]
     overhead = [(a["wall_s"] / a["tasks"] - t) / t for a, t in zip(one, bare)]
     engine_only = [(a["wall_s"] / a["tasks"] - a["task_time_s"]) / a["task_time_s"] for a in one]
+    in_task = [(a["task_time_s"] - t) / t for a, t in zip(one, bare)]
     memory = [m for r in samples["repeats"] for key in ("one_worker", "two_workers") for m in r[key]["memory"]]
     rss, peak = max(m["rss_mb"] for m in memory), max(m["peak_mb"] for m in memory)
     return {
@@ -137,7 +145,8 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
         "scaling": med(scaling), "scaling_target": TARGET_SCALING, "scaling_met": med(scaling) >= TARGET_SCALING,
         "overhead_fraction": med(overhead), "overhead_target": TARGET_OVERHEAD,
         "overhead_met": med(overhead) <= TARGET_OVERHEAD,
-        "overhead_outside_task_fraction": med(engine_only),
+        "overhead_outside_task_fraction": med(engine_only), "overhead_in_task_fraction": med(in_task),
+        "gap_between_tasks_ms": 1e3 * med(a["gap_s"] for a in one + two),
         "worker_rss_mb_max": rss, "worker_peak_mb_max": peak, "memory_target_mb": TARGET_MEMORY_MB,
         "memory_met": peak <= TARGET_MEMORY_MB,
         "cluster_start_s": samples["start"], "fmu_ship_s": samples["ship"],
@@ -161,6 +170,9 @@ def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
              f"| per-task overhead vs bare run | {100 * s['overhead_fraction']:.1f} % | <= {100 * TARGET_OVERHEAD:.0f} % "
              f"({ok[s['overhead_met']]}) |",
              f"| of it outside the task (scheduling, transfer, collection) | {100 * s['overhead_outside_task_fraction']:.1f} % | |",
+             f"| of it inside the task (the same run in a worker thread vs the bare run) | "
+             f"{100 * s['overhead_in_task_fraction']:.1f} % | |",
+             f"| idle time of a worker between two tasks (median) | {s['gap_between_tasks_ms']:.1f} ms | |",
              f"| worker memory, resident / peak (max over workers) | {s['worker_rss_mb_max']:.0f} / "
              f"{s['worker_peak_mb_max']:.0f} MB | <= {TARGET_MEMORY_MB:.0f} MB ({ok[s['memory_met']]}) |",
              f"| cluster start / FMU shipping (once) | {s['cluster_start_s']:.1f} s / {s['fmu_ship_s']:.2f} s | |"]

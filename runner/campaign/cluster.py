@@ -1,7 +1,8 @@
 """The default local cluster, in a process of its own: ``python -m runner.campaign.cluster N``.
 
 It starts ``LocalCluster(n_workers=N, threads_per_worker=1, processes=True, host="127.0.0.1",
-dashboard_address="127.0.0.1:0")``, writes one JSON line with the scheduler's address to stdout,
+dashboard_address="127.0.0.1:0")`` (its workers without Dask's statistical profiler,
+``QUIET_WORKERS``), writes one JSON line with the scheduler's address to stdout,
 and keeps the cluster until its stdin reaches end of file (the campaign closed the pipe, or
 died), then closes it and exits.
 
@@ -23,12 +24,19 @@ import sys
 from typing import NoReturn, Optional, Sequence
 
 
+#: Worker settings of the local cluster: no statistical profiler (it samples the running task's
+#: stack every 10 ms on the worker's event loop, taking the GIL from the co-simulation).
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False}
+
+
 def main(argv: Optional[Sequence[str]] = None) -> NoReturn:
     args = list(sys.argv[1:] if argv is None else argv)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     workers = int(args[0])
+    import dask
     from distributed import LocalCluster
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    dask.config.set(QUIET_WORKERS)
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
     sys.stdout.write(json.dumps({"scheduler": cluster.scheduler_address, "pid": os.getpid()}) + "\n")

@@ -185,7 +185,8 @@ def execute(task: RunTask) -> Dict[str, Any]:
 
     _trace("start", task.key)
     t0 = time.perf_counter()
-    out: Dict[str, Any] = {"key": task.key, "worker": _worker_address(), "status": "error", "message": ""}
+    out: Dict[str, Any] = {"key": task.key, "worker": _worker_address(), "status": "error", "message": "",
+                           "started": time.time()}
     try:
         fmu_dir = cache_root() / task.fmus
         if not fmu_dir.is_dir():
@@ -203,6 +204,7 @@ def execute(task: RunTask) -> Dict[str, Any]:
     except Exception as exc:                       # noqa: BLE001 - recorded; the campaign goes on
         out["message"] = " ".join(f"{type(exc).__name__}: {exc}".split())
     out["task_time"] = time.perf_counter() - t0
+    out["finished"] = time.time()
     _trace("done", task.key)
     return out
 

@@ -88,7 +88,7 @@ class Campaign:
     description: str
     source: str                                   # the file, as named in messages
     text: str                                     # the file's text (recorded with the results)
-    scenario: str                                 # the base scenario's file
+    scenario: str                                 # the base scenario (bundled name or file)
     base_doc: Dict[str, Any]                      # its TOML document
     controllers: Tuple[str, ...]
     runs: int
@@ -193,7 +193,9 @@ class _Parser:
         if not _NAME_RE.match(name):
             raise self.error(top, f"key 'name': {name!r} is not usable as a directory name")
         controllers = self.controllers(doc.get("controllers"))
-        scenario_path, base_doc = self.base_scenario(self.string(doc, "scenario"))
+        scenario_arg = self.string(doc, "scenario")
+        scenario_path, base_doc = self.base_scenario(scenario_arg)
+        scenario = scenario_arg if scenario_arg in scenarios.bundled_names() else str(scenario_path)
         stop_time = self.stop_time(doc)
         algorithm = self.string(doc, "algorithm", "gauss-seidel")
         if algorithm not in ALGORITHMS:
@@ -208,7 +210,7 @@ class _Parser:
                                   "same run: add draws or leave runs out")
         seed = self.integer(doc, "seed", None if draws else 0, 0)
         criteria = self.criteria(doc.get("pass"))
-        return Campaign(name, self.string(doc, "description", ""), self.source, text, str(scenario_path),
+        return Campaign(name, self.string(doc, "description", ""), self.source, text, scenario,
                         base_doc, controllers, runs, seed, stop_time, algorithm, draws, grid, criteria, faults)
 
     def controllers(self, value: Any) -> Tuple[str, ...]:
