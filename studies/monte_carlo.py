@@ -100,6 +100,12 @@ def summary(directory: Path, note: str) -> Dict[str, Any]:
     params = [k for k in t if k not in META and k.split(".")[0] in ("disturbance", "initial", "plant", "noise",
                                                                      "setpoint", "controller", "fault")]
     r = rates(t, controllers)
+    peaks = []
+    for key in t["key"]:
+        try:
+            peaks.append(json.loads((directory / "runs" / f"{key}.json").read_text()).get("worker_peak_mb") or 0.0)
+        except (OSError, ValueError):
+            pass
     target_rate = r.get(TARGET[0], {}).get("rate", math.nan)
     return {"campaign": manifest["campaign"], "source": manifest["source"], "scenario": manifest["scenario"],
             "runs_per_controller": manifest["runs_per_grid_point"], "seed": manifest["seed"],
@@ -107,7 +113,8 @@ def summary(directory: Path, note: str) -> Dict[str, Any]:
             "engine": manifest["engine"], "wall_time_s": manifest["wall_time"], "commit": commit(), "note": note,
             "criterion": "completes, finite metrics, ss_error_max <= 2 abs(eps) + 0.15 rad (last 20 % of the run)",
             "rates": r, "target": {"controller": TARGET[0], "rate": TARGET[1], "met": bool(target_rate >= TARGET[1])},
-            "failures": failures(t, controllers, params), "parameters": params}
+            "failures": failures(t, controllers, params), "parameters": params,
+            "worker_peak_mb_max": max(peaks, default=math.nan)}
 
 
 def markdown(s: Mapping[str, Any]) -> str:
@@ -115,7 +122,8 @@ def markdown(s: Mapping[str, Any]) -> str:
              f"Campaign `{s['campaign']}` (`{s['source']}`): {s['runs_per_controller']} draws per controller, seed "
              f"{s['seed']}, the same draws for every controller; {s['in_table']} of {s['planned']} planned runs in the "
              f"table. Pass: {s['criterion']}. Computed at commit {s['commit']} on {s['engine']}, "
-             f"{s['wall_time_s'] / 60:.1f} min wall for the runs of the last session. {s['note']}", "",
+             f"{s['wall_time_s'] / 60:.1f} min wall for the runs of the last session; the largest worker "
+             f"peak memory {s['worker_peak_mb_max']:.0f} MB. {s['note']}", "",
              "| controller | runs | passed | failed | errors | pass rate | 95 % interval |", "|---|---|---|---|---|---|---|"]
     for c, r in s["rates"].items():
         lines.append(f"| {c} | {r['runs']} | {r['passed']} | {r['failed']} | {r['errors']} | {100 * r['rate']:.1f} % | "

@@ -177,6 +177,15 @@ def _worker_address() -> str:
         return f"pid {os.getpid()}"
 
 
+def _peak_mb() -> float:
+    """This process's peak resident set (MB), as the kernel counts it."""
+    try:
+        import resource
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
+    except (ImportError, OSError):
+        return float("nan")
+
+
 def execute(task: RunTask) -> Dict[str, Any]:
     """Worker: one whole co-simulation through the FMUs; its metrics or its failure's message."""
     from ..cosim import master
@@ -205,6 +214,7 @@ def execute(task: RunTask) -> Dict[str, Any]:
         out["message"] = " ".join(f"{type(exc).__name__}: {exc}".split())
     out["task_time"] = time.perf_counter() - t0
     out["finished"] = time.time()
+    out["worker_peak_mb"] = _peak_mb()
     _trace("done", task.key)
     return out
 

@@ -3,7 +3,7 @@
 ``<out>/runs/<key>.json`` is written (atomically) as each run's outcome arrives, so an
 interrupted campaign keeps every finished run and the next one computes only the missing keys.
 A file holds what the run gave (status, message, metrics, eps and its acceptance bound, times,
-the worker); what depends on the campaign (index, parameters, pass/fail) is recomputed from the
+the worker and its peak memory so far); what depends on the campaign (index, parameters, pass/fail) is recomputed from the
 campaign when the table is assembled, so a changed pass criterion re-judges stored runs.
 
 The table (``runs.parquet`` and ``runs.csv``, one row per run, same columns): ``index``, ``key``,
@@ -53,6 +53,7 @@ def record_of(run: PlannedRun, outcome: Mapping[str, Any]) -> Dict[str, Any]:
             "acceptance": _finite_or_none(outcome.get("acceptance")),
             "wall_time": outcome.get("wall_time"), "loop_time": outcome.get("loop_time"),
             "task_time": outcome.get("task_time"), "worker": outcome.get("worker", ""),
+            "worker_peak_mb": _finite_or_none(outcome.get("worker_peak_mb")),
             "fmu_dir": outcome.get("fmu_dir", ""), "params": run.params, "seed": run.seed,
             "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
 
