@@ -49,7 +49,7 @@ import tarfile
 import time
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence, Tuple
 
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / "build" / "mutation"
@@ -112,7 +112,9 @@ def status_of(code) -> str:
     return status_by_exit_code[code]
 
 
-def run_mutmut(work: Path, modules: Sequence[str], max_children: int, log_path: Path) -> int:
+def run_mutmut(work: Path, modules: Sequence[str], max_children: int, log_path: Path) -> Tuple[int, List[float]]:
+    """mutmut's exit status and the machine's 1-minute load average sampled once a minute (the
+    run's time means little without the load it shared the CPUs with)."""
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "MUTANT_UNDER_TEST")}
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     cmd = mutmut_executable() + ["run", "--max-children", str(max_children)]
@@ -123,10 +125,12 @@ def run_mutmut(work: Path, modules: Sequence[str], max_children: int, log_path: 
     with open(log_path, "w", encoding="utf-8") as log:
         proc = subprocess.Popen(cmd, cwd=work, env=env, stdout=log, stderr=subprocess.STDOUT)
         last = time.monotonic()
+        loads: List[float] = []
         while proc.poll() is None:
             time.sleep(2.0)
             if time.monotonic() - last >= 60.0:
                 last = time.monotonic()
+                loads.append(os.getloadavg()[0])
                 done = total = 0
                 for m in modules:
                     meta = load_meta(work, m)
@@ -134,8 +138,8 @@ def run_mutmut(work: Path, modules: Sequence[str], max_children: int, log_path: 
                         codes = meta["exit_code_by_key"].values()
                         total += len(codes)
                         done += sum(c is not None for c in codes)
-                print(f"  ... {done} of {total} mutants checked", flush=True)
-    return proc.returncode
+                print(f"  ... {done} of {total} mutants checked (load average {loads[-1]:.1f})", flush=True)
+    return proc.returncode, loads
 
 
 def function_line(source: str, mutant: str) -> int:
@@ -243,7 +247,8 @@ def score_entries(res: dict) -> Dict[str, dict]:
             "survived": st.get("survived", 0), "no_tests": st.get("no tests", 0),
             "timeout": st.get("timeout", 0), "not_checked": st.get("not checked", 0),
             "commit": commit, "source": source, "date": res["date"], "run_wall_s": res["wall_seconds"],
-            "run_modules": list(res["run_modules"])}
+            "run_modules": list(res["run_modules"]), "run_mutants": res.get("run_mutants"),
+            "run_load_average": res.get("load_average_mean")}
     return out
 
 
@@ -256,7 +261,7 @@ def merge_scores(path: Path, entries: Dict[str, dict]) -> dict:
     order = {m: i for i, m in enumerate(MODULES)}
     doc = {"about": "mutation scores of fmu_src/auvtf per module, each from the last run of "
                     "benchmarks/mutation.py that ran it (merged by that script; null: not recorded)",
-           "target": TARGET, "target_modules": list(TARGET_MODULES),
+           "target": TARGET, "target_modules": list(TARGET_MODULES), "core_modules": list(MODULES),
            "modules": dict(sorted(modules.items(), key=lambda kv: order.get(kv[0], len(order))))}
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -287,12 +292,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short=12", "HEAD"], check=True,
                           capture_output=True, text=True).stdout.strip()
     source = f"working tree at {head}" if args.worktree else f"HEAD {head}"
-    seconds = 0.0
+    seconds, loads = 0.0, []
     if not args.report_only:
         if not (args.resume and WORK.exists()):
             stage(WORK, args.worktree)
         t0 = time.monotonic()
-        code = run_mutmut(WORK, args.modules, args.max_children, WORK / "mutmut.log")
+        code, loads = run_mutmut(WORK, args.modules, args.max_children, WORK / "mutmut.log")
         seconds = time.monotonic() - t0
         if code != 0:
             tail = (WORK / "mutmut.log").read_text(encoding="utf-8", errors="replace")[-3000:]
@@ -300,6 +305,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"mutation: mutmut exited with status {code}")
             return 2
     res = report(WORK, args.modules, seconds, args.max_children, source)
+    res["load_average_mean"] = sum(loads) / len(loads) if loads else None
     text = markdown(res)
     (ROOT / "results").mkdir(exist_ok=True)
     (ROOT / "results" / "mutation.json").write_text(json.dumps(res, indent=1) + "\n", encoding="utf-8")

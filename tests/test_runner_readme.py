@@ -323,7 +323,9 @@ def _mutation_script():
 
 
 def _run_report(modules, run_modules, source="HEAD 0123456789ab"):
+    run_mutants = sum(t for m, _, t in modules if m in run_modules)
     return {"date": "2026-12-15T12:00:00Z", "source": source, "wall_seconds": 600.0, "run_modules": run_modules,
+            "run_mutants": run_mutants, "load_average_mean": 1.25,
             "modules": [{"module": m, "total": t, "killed": k, "score": k / t,
                          "statuses": {"killed": k, "survived": t - k - 1, "no tests": 1}} for m, k, t in modules]}
 
@@ -342,10 +344,28 @@ def test_a_modules_run_merges_into_the_score_file(tmp_path):
     plant = doc["modules"]["plant"]
     assert plant == {"killed": 300, "total": 320, "score": 300 / 320, "survived": 19, "no_tests": 1, "timeout": 0,
                      "not_checked": 0, "commit": "fedcba987654", "source": "working tree at fedcba987654",
-                     "date": "2026-12-15T12:00:00Z", "run_wall_s": 600.0, "run_modules": ["plant"]}
+                     "date": "2026-12-15T12:00:00Z", "run_wall_s": 600.0, "run_modules": ["plant"],
+                     "run_mutants": 320, "run_load_average": 1.25}
     assert json.loads(path.read_text()) == doc and doc["target"] == 0.9 and "plant" in doc["target_modules"]
     # The committed file is a score file of this kind, with an entry for every module it names.
     committed = json.loads((ROOT / "benchmarks" / "results" / "mutation.json").read_text())
     assert committed["target"] == mut.TARGET and committed["target_modules"] == list(mut.TARGET_MODULES)
     for name, e in committed["modules"].items():
         assert name in mut.MODULES and 0 <= e["killed"] <= e["total"] and e["score"] == e["killed"] / e["total"]
+
+
+def test_the_mutation_block_names_the_last_whole_core_run(tmp_path):
+    """The 45-minute target is about a run of every module: the block says how long the last one
+    took and under which load; a run of some modules only does not count."""
+    from runner.study.readme_bench import mutation_block
+    mut = _mutation_script()
+    path = tmp_path / "mutation.json"
+    doc = mut.merge_scores(path, mut.score_entries(_run_report([("so3", 900, 969), ("plant", 1000, 1031)],
+                                                               ["so3"])))
+    assert "whole core" not in mutation_block(doc)
+    report = _run_report([("so3", 900, 969), ("plant", 1000, 1031)], list(mut.MODULES))
+    report["wall_seconds"] = 2520.0
+    doc = mut.merge_scores(path, mut.score_entries(report))
+    text = mutation_block(doc)
+    assert ("The last run of the whole core (2026-12-15T12:00:00Z): 2000 mutants in 42.0 min wall "
+            "(mean load average 1.2 on the 2 CPUs); target: under 45 min.") in text

@@ -153,6 +153,21 @@ def _percent(x: Optional[float]) -> str:
     return "n/a" if x is None else f"{100 * x:.1f} %"
 
 
+def _whole_run(doc: Mapping[str, Any], modules: Mapping[str, Mapping[str, Any]]) -> str:
+    """The sentence on the last run that mutated every module of the core (``core_modules``, the
+    45-minute target), or ''."""
+    core = set(doc.get("core_modules") or ())
+    whole = [e for e in modules.values() if core and set(e.get("run_modules") or ()) >= core]
+    if not whole:
+        return ""
+    e = max(whole, key=lambda x: x.get("date") or "")
+    load = e.get("run_load_average")
+    under = "load average not recorded" if load is None else f"mean load average {load:.1f} on the 2 CPUs"
+    mutants = f"{e['run_mutants']} mutants" if e.get("run_mutants") else "every module"
+    return (f" The last run of the whole core ({e.get('date') or 'date not recorded'}): {mutants} in "
+            f"{e['run_wall_s'] / 60:.1f} min wall ({under}); target: under 45 min.")
+
+
 def mutation_block(doc: Mapping[str, Any], source: str = "mutation.json") -> str:
     """Per module: killed / total, score, whether the target is met, and which run measured it."""
     modules: Mapping[str, Mapping[str, Any]] = _key(doc, "modules", source)
@@ -173,7 +188,7 @@ def mutation_block(doc: Mapping[str, Any], source: str = "mutation.json") -> str
     total = sum(e["total"] for e in modules.values())
     after = [f"All measured modules: {killed} / {total} ({_percent(killed / total if total else None)}). "
              f"Target: >= {100 * target:.0f} % killed in the target modules; a timed-out mutant counts as "
-             "killed, one no test reaches as surviving."]
+             "killed, one no test reaches as surviving." + _whole_run(doc, modules)]
     return _block(["module", "killed / total", "score", "target module", "measured at"],
                   rows, after)
 
