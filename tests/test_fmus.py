@@ -22,7 +22,8 @@ CONTRACT_PLANT = ("tau_y tau_z tau_d_x tau_d_y tau_d_z R11 R12 R13 R21 R22 R23 R
 CONTRACT_CONTROLLER = ("R11 R12 R13 R21 R22 R23 R31 R32 R33 omega_x omega_y omega_z theta_d psi_d "
                        "tau_y_applied tau_z_applied tau_y_cmd tau_z_cmd err_x err_y err_z omega_y_c "
                        "omega_z_c alpha").split()
-UNITS = {"rad", "rad/s", "N.m", "m", "m/s", "s", "1", "1/s", "kg.m2", "N.s", "N.m.s", "N.m.s2"}
+UNITS = {"rad", "rad/s", "N.m", "m", "m/s", "s", "1", "1/s", "kg.m2", "N.s", "N.m.s", "N.m.s2",
+         "kg", "N", "kg.m", "kg/m", "N.s/m"}   # the last five: the 6-DOF plant's coefficients
 
 
 @pytest.fixture(scope="session")

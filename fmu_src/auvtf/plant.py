@@ -22,6 +22,9 @@ from .signals import POSITIVE, RATE_SIGNALS, ROTATION_SIGNALS, Signal, check_fin
 from .so3 import Mat3, Quat, Vec3
 
 ROLL_MODES = ("locked", "free")
+#: The plant models of ``PlantParams.model``: the paper's attitude plant (this module) and the
+#: 6-DOF REMUS100 of Prestero (2001) (``auvtf.plant6dof``, docs/plant6dof.md).
+PLANT_MODELS = ("attitude", "6dof")
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,8 @@ class PlantParams:
     roll_mode: str = param("locked", "", "roll degree of freedom: 'locked' (p = 0, paper) or 'free'",
                            choices=ROLL_MODES)
     max_internal_step: float = param(0.02, "s", "largest RK4 sub-step inside one communication step", bounds=POSITIVE)
+    model: str = param("attitude", "", "plant model: 'attitude' (the paper's, surge held, no sway or heave) or "
+                       "'6dof' (Prestero's REMUS100, docs/plant6dof.md)", choices=PLANT_MODELS)
 
     def validate(self) -> None:
         """Raise ValueError naming the first parameter that makes the model meaningless."""
@@ -55,6 +60,8 @@ class PlantParams:
             check_range(name, getattr(self, name), 0.0)
         if self.roll_mode not in ROLL_MODES:
             raise ValueError(f"invalid parameter roll_mode = {self.roll_mode!r}: must be one of {ROLL_MODES}")
+        if self.model not in PLANT_MODELS:
+            raise ValueError(f"invalid parameter model = {self.model!r}: must be one of {PLANT_MODELS}")
 
 
 def hydro_moments(params: PlantParams, omega: Vec3, gravity_body: Vec3) -> Vec3:
@@ -170,6 +177,34 @@ def rk4_steps(f: RateFunction, y: Sequence[float], tau: Vec3, h: float, n: int) 
         s = 1.0 / math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
         q0, q1, q2, q3 = q0 * s, q1 * s, q2 * s, q3 * s
     return (q0, q1, q2, q3, p, q, r, x, y_, z)
+
+
+def rk4_any(f: RateFunction, y: Sequence[float], tau: Vec3, h: float, n: int) -> Tuple[float, ...]:
+    """n classic Runge-Kutta 4 steps of size h, the quaternion (entries 0..3) renormalized after each:
+    the definition the written-out steppers (``rk4_steps``, ``locked_roll_rk4``,
+    ``auvtf.plant6dof``) are held to, bit for bit, by the tests.
+
+    For any state whose last three entries are the NED position, which the rates do not read:
+    ``f(*y[:-3], tau_x, tau_y, tau_z)`` returns the derivative of the whole state (the attitude
+    plant's 10-vector, the 6-DOF plant's 13-vector). Each stage is ``y_i + c k_i`` and the update
+    ``y_i + h/6 (a_i + 2 (b_i + c_i) + d_i)``, entry by entry.
+    """
+    tx, ty, tz = tau
+    hh, h6 = 0.5 * h, h / 6.0
+    y = tuple(y)
+    k = len(y) - 3
+    sqrt = math.sqrt
+    for _ in range(n):
+        a = f(*y[:k], tx, ty, tz)
+        b = f(*[yi + hh * ai for yi, ai in zip(y[:k], a)], tx, ty, tz)
+        c = f(*[yi + hh * bi for yi, bi in zip(y[:k], b)], tx, ty, tz)
+        d = f(*[yi + h * ci for yi, ci in zip(y[:k], c)], tx, ty, tz)
+        y = [yi + h6 * (ai + 2.0 * (bi + ci) + di) for yi, ai, bi, ci, di in zip(y, a, b, c, d)]
+        q0, q1, q2, q3 = y[0], y[1], y[2], y[3]
+        s = 1.0 / sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+        y[0:4] = q0 * s, q1 * s, q2 * s, q3 * s
+        y = tuple(y)
+    return y
 
 
 def locked_roll_rk4(params: PlantParams) -> Callable[[Sequence[float], Vec3, float, int], Tuple[float, ...]]:
@@ -352,18 +387,29 @@ class Remus100Attitude:
         The FMU's hot path; ``outputs()`` is the same sample as named fields.
         """
         q0, q1, q2, q3, p, q, r, x, y, z = self._y
-        if q0 < 0.0:
-            q0, q1, q2, q3 = -q0, -q1, -q2, -q3
-        rot = so3.matrix_from_quat((q0, q1, q2, q3))
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
-        phi, theta, psi = so3.euler_zyx(rot)
-        return (r00, r01, r02, r10, r11, r12, r20, r21, r22, q0, q1, q2, q3, p, q, r, phi, theta, psi,
-                x, y, z, self.params.u0)
+        return contract_values(q0, q1, q2, q3, p, q, r, x, y, z, self.params.u0)
+
+    def fmu_output_values(self) -> Tuple[float, ...]:
+        """The values of ``FMU_OUTPUTS``: ``output_values()`` and the body velocity (v, w) = 0."""
+        return self.output_values() + (0.0, 0.0)
 
     def outputs(self) -> "PlantOutputs":
         """The measured signals of the contract as named fields."""
-        v = self.output_values()
-        return PlantOutputs((v[0:3], v[3:6], v[6:9]), v[9:13], v[13:16], v[16:19], v[19:22], v[22])  # type: ignore[arg-type]
+        return PlantOutputs.of(self.output_values())
+
+
+def contract_values(q0: float, q1: float, q2: float, q3: float, p: float, q: float, r: float,
+                    x: float, y: float, z: float, u: float) -> Tuple[float, ...]:
+    """The values of ``OUTPUTS`` from a plant state (both plant models): the rotation, the
+    quaternion with its sign chosen so that q0 >= 0, the body rates, the Z-Y-X Euler angles, the
+    NED position and the surge speed u."""
+    if q0 < 0.0:
+        q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+    rot = so3.matrix_from_quat((q0, q1, q2, q3))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = rot
+    phi, theta, psi = so3.euler_zyx(rot)
+    return (r00, r01, r02, r10, r11, r12, r20, r21, r22, q0, q1, q2, q3, p, q, r, phi, theta, psi,
+            x, y, z, u)
 
 
 @dataclass(frozen=True)
@@ -376,6 +422,12 @@ class PlantOutputs:
     euler: Vec3
     position: Vec3
     u: float
+
+    @classmethod
+    def of(cls, v: Sequence[float]) -> "PlantOutputs":
+        """The named fields of the values of ``OUTPUTS``."""
+        return cls((tuple(v[0:3]), tuple(v[3:6]), tuple(v[6:9])), tuple(v[9:13]), tuple(v[13:16]),  # type: ignore[arg-type]
+                   tuple(v[16:19]), tuple(v[19:22]), v[22])  # type: ignore[arg-type]
 
     def values(self) -> Tuple[float, ...]:
         """The values of ``OUTPUTS``, in order."""
@@ -404,4 +456,11 @@ OUTPUTS: Tuple[Signal, ...] = ROTATION_SIGNALS + (
     Signal("y", "m", "position east (NED)"),
     Signal("z", "m", "position down (NED)"),
     Signal("u", "m/s", "surge speed"),
+)
+
+#: The plant FMU's outputs: the contract's (``OUTPUTS``, what the runner records and the
+#: controllers read) and the rest of the body velocity, for hosts with a full vehicle model.
+FMU_OUTPUTS: Tuple[Signal, ...] = OUTPUTS + (
+    Signal("v", "m/s", "sway speed (body y velocity; 0 in the attitude model)"),
+    Signal("w", "m/s", "heave speed (body z velocity; 0 in the attitude model)"),
 )

@@ -162,6 +162,9 @@ UNITS: dict[str, dict[str, int]] = {
     "N.s": {"kg": 1, "m": 1, "s": -1},
     "N.m.s": {"kg": 1, "m": 2, "s": -1},
     "N.m.s2": {"kg": 1, "m": 2},
+    "kg.m": {"kg": 1, "m": 1},
+    "kg/m": {"kg": 1, "m": -1},
+    "N.s/m": {"kg": 1, "s": -1},
 }
 
 #: Display units written under their unit (display = factor * value).

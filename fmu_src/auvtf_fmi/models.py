@@ -7,7 +7,7 @@ dataclasses, so the FMU interface and the model can never disagree.
 Steps are all or nothing: if a step raises or its outputs are not all finite, the model's state is
 put back to what it was before the step (the glue keeps the previous outputs), so a rejected step
 leaves the instance exactly where it was. The FMU state holds the model's complete state (the
-plant's 10-vector, the controller's ``snapshot()``) plus the FMU layer's own counter; see
+plant's state vector, the controller's ``snapshot()``) plus the FMU layer's own counter; see
 docs/fmu-inputs.md for what each input accepts, repairs and rejects.
 """
 
@@ -18,6 +18,7 @@ from dataclasses import fields
 from typing import Any, ClassVar, Sequence, Tuple
 
 from auvtf import plant as plant_model
+from auvtf import plant6dof
 from auvtf.controller import INPUTS as CONTROLLER_INPUTS
 from auvtf.controller import SampledAttitudeController
 from auvtf.registry import ControllerSpec
@@ -68,31 +69,40 @@ def outputs_of(signals: Sequence[Signal], initial: str = "exact") -> Tuple[Var, 
 
 
 class PlantFmu(FmuBase):
-    """The REMUS100 attitude plant: doStep(t, h) integrates over [t, t + h] with inputs held.
+    """The REMUS100 plant: doStep(t, h) integrates over [t, t + h] with inputs held.
 
-    The initial-state parameters are the state at t = 0, which the plant holds until t = 0: a step
-    that ends at or before 0 keeps it (and its outputs), a step across 0 integrates over [0, t + h].
-    So a master may start a step early to pass the plant's initial outputs on before t = 0 (fmpy's
-    SSP simulator, which starts every connection at 0: docs/interface.md, "Hosts that start
-    every connection at 0").
+    The parameter ``model`` chooses, at initialization, the paper's attitude plant
+    (``auvtf.plant``, the default) or the 6-DOF model (``auvtf.plant6dof``; its coefficients are
+    the parameters marked "6dof:"). The initial-state parameters are the state at t = 0, which the
+    plant holds until t = 0: a step that ends at or before 0 keeps it (and its outputs), a step
+    across 0 integrates over [0, t + h]. So a master may start a step early to pass the plant's
+    initial outputs on before t = 0 (fmpy's SSP simulator, which starts every connection at 0:
+    docs/interface.md, "Hosts that start every connection at 0").
     """
 
-    VARIABLES = (inputs_of(plant_model.INPUTS) + outputs_of(plant_model.OUTPUTS, "calculated")
-                 + parameters_from(plant_model.PlantParams) + PLANT_INITIAL)
+    VARIABLES = (inputs_of(plant_model.INPUTS) + outputs_of(plant_model.FMU_OUTPUTS, "calculated")
+                 + parameters_from(plant_model.PlantParams) + PLANT_INITIAL
+                 + parameters_from(plant6dof.SixDofParams))
 
     def on_create(self) -> None:
-        self.model: plant_model.Remus100Attitude | None = None
+        self.model: plant_model.Remus100Attitude | plant6dof.Remus100SixDof | None = None
 
     def on_initialize(self) -> None:
         params = params_of(self, plant_model.PlantParams)
+        six = params_of(self, plant6dof.SixDofParams)
         v = self.params()
-        state = plant_model.initial_state(v["phi0"], v["theta0"], v["psi0"],
-                                          (v["omega_x0"], v["omega_y0"], v["omega_z0"]),
-                                          roll_mode=params.roll_mode)
-        self.model = plant_model.Remus100Attitude(params, state)
+        euler, omega = (v["phi0"], v["theta0"], v["psi0"]), (v["omega_x0"], v["omega_y0"], v["omega_z0"])
+        if params.model == "6dof":
+            y = plant6dof.initial_vector(params, *euler, omega)
+            self.model = plant6dof.Remus100SixDof(params, six, y)
+            sub_step = six.max_internal_step_6dof
+        else:
+            state = plant_model.initial_state(*euler, omega, roll_mode=params.roll_mode)
+            self.model = plant_model.Remus100Attitude(params, state)
+            sub_step = params.max_internal_step
         # At most MAX_INTERNAL_STEPS RK4 sub-steps per doStep: a huge h is refused, not a hang.
-        self._h_max = min(self.MAX_STEP_SIZE, plant_model.MAX_INTERNAL_STEPS * params.max_internal_step)
-        self.set_outputs(list(self.model.output_values()))
+        self._h_max = min(self.MAX_STEP_SIZE, plant_model.MAX_INTERNAL_STEPS * sub_step)
+        self.set_outputs(list(self.model.fmu_output_values()))
 
     def on_step(self, t: float, h: float) -> Sequence[float]:
         t_end = t + h
@@ -104,25 +114,28 @@ class PlantFmu(FmuBase):
         model = self.model
         y0 = model.vector
         model.step(h, (tau_y, tau_z), (dx, dy, dz))
-        outs = list(model.output_values())
+        outs = list(model.fmu_output_values())
         if not math.isfinite(sum(outs)) and not all(map(math.isfinite, outs)):
             model.vector = y0               # the glue rejects the step: keep the state too
         return outs
 
     def get_private_state(self) -> dict:
-        """The integrated 10-vector (quaternion, body rates, NED position)."""
+        """The integrated state vector: 10 entries (quaternion, body rates, NED position) for the
+        attitude model, 13 (quaternion, body velocity, NED position) for the 6-DOF model."""
         return {"y": list(self.model.vector) if self.model is not None else None}
 
     def set_private_state(self, state: dict) -> None:
-        """Restore the 10-vector; ValueError (state refused) unless it is 10 finite numbers (and
-        p = 0 with roll locked)."""
+        """Restore the state vector; ValueError (state refused) unless it is as many finite numbers
+        as the model has (and p = 0 with the attitude model's roll locked)."""
         if self.model is None:
             return
         y = state.get("y")
-        if not (isinstance(y, list) and len(y) == 10
+        size = len(self.model.vector)
+        if not (isinstance(y, list) and len(y) == size
                 and all(type(x) in (int, float) and math.isfinite(x) for x in y)):
-            raise ValueError("plant state 'y' must be 10 finite numbers")
-        if self.model.params.roll_mode == "locked" and y[4] != 0.0:
+            raise ValueError(f"plant state 'y' must be {size} finite numbers")
+        if (isinstance(self.model, plant_model.Remus100Attitude) and self.model.params.roll_mode == "locked"
+                and y[4] != 0.0):
             # The locked-roll integrator takes p = 0 as given (auvtf.plant.locked_roll_rk4).
             raise ValueError(f"plant state 'y' has roll rate p = {fmt_value(float(y[4]))} but roll is locked")
         self.model.vector = tuple(float(x) for x in y)

@@ -496,7 +496,7 @@ def _wire(plant: FmuInstance, ctrl: FmuInstance, spec: Any, col: Mapping[str, in
     """Check the FMUs against the core's signal tables and lay out the loop's transfers."""
     p_out = [plant.variable(s.name, "output").valueReference for s in plant_model.OUTPUTS]
     c_out = [ctrl.variable(s.name, "output").valueReference for s in spec.model.outputs_signals]
-    for inst, expected in ((plant, plant_model.OUTPUTS), (ctrl, spec.model.outputs_signals)):
+    for inst, expected in ((plant, plant_model.FMU_OUTPUTS), (ctrl, spec.model.outputs_signals)):
         extra = sorted(set(inst.names_of("output")) - {s.name for s in expected})
         if extra:
             raise SimulationError(f"{inst.name}: {inst.path.name} has outputs the core does not "
