@@ -194,7 +194,8 @@ def assert_usage_error(proc: subprocess.CompletedProcess, *parts: str) -> None:
 
 def test_unknown_scenario(tmp_path):
     assert_usage_error(runner("run", "scenario7", cwd=tmp_path), "unknown scenario 'scenario7'",
-                       "scenario1, scenario1_eps005, scenario1_fine, scenario2, scenario2_eps005, scenario2_fine")
+                       "scenario1, scenario1_6dof, scenario1_eps005, scenario1_fine, scenario2, scenario2_6dof, "
+                       "scenario2_eps005, scenario2_fine")
 
 
 def test_scenario_file_not_found(tmp_path):

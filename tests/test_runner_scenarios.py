@@ -31,8 +31,9 @@ cos_amp = [0, 0, 0]
 def test_bundled_names():
     # The paper's two scenarios, each also at abs(eps) = 0.05 and at the paper's eps = 0.01 with a
     # 0.01 s step, and the fault-injection example (issue: reliability).
-    assert S.bundled_names() == ["faults_example", "scenario1", "scenario1_eps005", "scenario1_fine",
-                                 "scenario2", "scenario2_eps005", "scenario2_fine"]
+    assert S.bundled_names() == ["faults_example", "scenario1", "scenario1_6dof", "scenario1_eps005",
+                                 "scenario1_fine", "scenario2", "scenario2_6dof", "scenario2_eps005",
+                                 "scenario2_fine"]
 
 
 @pytest.mark.parametrize("number", [1, 2])
@@ -146,7 +147,8 @@ def test_unknown_scenario_lists_bundled():
     with pytest.raises(UsageError) as info:
         S.load("scenario9")
     assert "unknown scenario 'scenario9'" in str(info.value)
-    assert "scenario1, scenario1_eps005, scenario1_fine, scenario2, scenario2_eps005, scenario2_fine" in str(info.value)
+    assert ("scenario1, scenario1_6dof, scenario1_eps005, scenario1_fine, scenario2, scenario2_6dof, "
+            "scenario2_eps005, scenario2_fine") in str(info.value)
 
 
 def test_missing_file(tmp_path):
