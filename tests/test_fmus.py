@@ -193,6 +193,9 @@ def test_non_finite_input_is_an_error_naming_the_variable(fmus, bad):
     ("ObserverAuxController", {"delay_steps": 101}, "invalid parameter delay_steps = 101"),
     ("AuvPlant", {"roll_mode": "spinning"}, "invalid parameter roll_mode = 'spinning'"),
     ("AuvPlant", {"max_internal_step": 0.0}, "invalid parameter max_internal_step = 0"),
+    ("AuvPlant", {"model": "full"}, "invalid parameter model = 'full': must be one of ('attitude', '6dof')"),
+    ("AuvPlant", {"model": "6dof", "m": -1.0}, "invalid parameter m = -1"),
+    ("AuvPlant", {"model": "6dof", "z_g": 1.0}, "is not positive definite"),
 ])
 def test_invalid_parameter_fails_at_initialization_with_a_clear_message(fmus, fmu, params, text):
     inst = open_fmu(fmus[fmu], "x")
