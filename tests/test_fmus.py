@@ -223,7 +223,9 @@ def test_rotation_input_that_is_not_a_rotation_is_rejected(fmus):
 def test_many_instantiations_in_one_process(fmus):
     """pythonfmu 0.7.0's loader drops a reference to the script namespace per fmi2Instantiate;
     the glue compensates (auvtf_fmi.base._compensate_findclass_decref). Run in a subprocess so
-    a regression shows as a failed test, not a crashed test session."""
+    a regression shows as a failed test, not a crashed test session. The child ends as the
+    runner does (``runner.common.process.exit_process``): pythonfmu's library destructors can
+    free its state twice at a normal process exit, a different bug this test is not about."""
     import subprocess
     import sys
     from pathlib import Path
@@ -231,14 +233,16 @@ def test_many_instantiations_in_one_process(fmus):
     tests = Path(__file__).resolve().parent
     code = f"""
 import sys
-sys.path[:0] = [{str(tests)!r}]
+sys.path[:0] = [{str(tests)!r}, {str(tests.parent)!r}]
 from fmi_host import open_fmu
+from runner.common.process import exit_process
 for path in {[str(fmus["AuvPlant"]), str(fmus["TransverseFuzzyController"])]!r}:
     for i in range(25):
         inst = open_fmu(path, "x%d" % i)
         inst.init()
         inst.close()
 print("ok")
+exit_process(0)
 """
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr[-2000:]
