@@ -33,6 +33,10 @@ from runner.campaign.store import read_parquet  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TARGET = ("proposed", 0.99)
+#: Tighter bounds on the steady-state error maximum (rad) the summary also reports pass rates for:
+#: the gain study's nominal bound (studies/README.md) and 2 abs(eps), the transverse-function
+#: method's residual at the default eps = 0.1.
+TIGHTER = (0.05, 0.1, 0.2)
 META = {"index", "key", "controller", "grid", "draw", "seed", "status", "passed", "message", "worker",
         "phi0_deg", "theta0_deg", "psi0_deg"}
 
@@ -61,6 +65,52 @@ def quartile_rates(t: Mapping[str, List[Any]], c: str, params: Sequence[str]) ->
             bins[b].append(t["status"][i] == "passed")
         out[p] = [sum(b) / len(b) if b else math.nan for b in bins]
     return out
+
+
+def tighter(t: Mapping[str, List[Any]], controllers: Sequence[str]) -> Dict[str, Dict[str, float]]:
+    """Per controller: the fraction of runs that complete with ss_error_max <= each TIGHTER bound,
+    and the steady-state error's median, 99th percentile and maximum."""
+    out: Dict[str, Dict[str, float]] = {}
+    for c in controllers:
+        ss = sorted(v for v, cc, st in zip(t["ss_error_max"], t["controller"], t["status"]) if cc == c and st != "error")
+        n = sum(1 for cc in t["controller"] if cc == c)
+        row = {f"<= {b:g}": sum(v <= b for v in ss) / n if n else math.nan for b in TIGHTER}
+        if ss:
+            row.update(median=statistics.median(ss), p99=ss[min(len(ss) - 1, int(0.99 * len(ss)))], max=ss[-1])
+        out[c] = row
+    return out
+
+
+def _pearson(x: Sequence[float], y: Sequence[float]) -> float:
+    mx, my = statistics.fmean(x), statistics.fmean(y)
+    sxy = sum((a - mx) * (b - my) for a, b in zip(x, y))
+    sxx, syy = sum((a - mx) ** 2 for a in x), sum((b - my) ** 2 for b in y)
+    return sxy / math.sqrt(sxx * syy) if sxx > 0 and syy > 0 else math.nan
+
+
+def correlations(t: Mapping[str, List[Any]], controllers: Sequence[str], params: Sequence[str]) -> Dict[str, Any]:
+    """Pearson r of the steady-state error maximum with every drawn parameter, the initial Euler
+    angles and |phi0 - psi0| (at theta = 90 deg roll and yaw turn about the same vertical axis, the
+    one the locked roll cannot turn: the initial twist about it), per controller (completed runs);
+    and r between the controllers' errors on the same draws."""
+    cols = dict(t)
+    cols["|phi0_deg - psi0_deg|"] = [abs(a - b) for a, b in zip(t["phi0_deg"], t["psi0_deg"])]
+    names = list(params) + ["phi0_deg", "theta0_deg", "psi0_deg", "|phi0_deg - psi0_deg|"]
+    out: Dict[str, Any] = {}
+    by_draw: Dict[str, Dict[int, float]] = {}
+    for c in controllers:
+        rows = [i for i, cc in enumerate(t["controller"]) if cc == c and t["status"][i] != "error"]
+        y = [t["ss_error_max"][i] for i in rows]
+        out[c] = dict(sorted(((n, _pearson([cols[n][i] for i in rows], y)) for n in names),
+                             key=lambda kv: -abs(kv[1]) if math.isfinite(kv[1]) else 0.0))
+        by_draw[c] = {t["draw"][i]: t["ss_error_max"][i] for i in rows}
+    pairs = {}
+    for a in controllers:
+        for b in controllers:
+            if a < b:
+                common = sorted(set(by_draw[a]) & set(by_draw[b]))
+                pairs[f"{a} / {b}"] = _pearson([by_draw[a][d] for d in common], [by_draw[b][d] for d in common])
+    return {"ss_error_max": out, "between_controllers": pairs}
 
 
 def failures(t: Mapping[str, List[Any]], controllers: Sequence[str], params: Sequence[str]) -> Dict[str, Any]:
@@ -93,7 +143,7 @@ def commit() -> str:
         return "unknown"
 
 
-def summary(directory: Path, note: str) -> Dict[str, Any]:
+def summary(directory: Path, note: str, at: str) -> Dict[str, Any]:
     t = read_parquet(directory / "runs.parquet")
     manifest = json.loads((directory / "campaign.json").read_text())
     controllers = manifest["controllers"]
@@ -110,11 +160,12 @@ def summary(directory: Path, note: str) -> Dict[str, Any]:
     return {"campaign": manifest["campaign"], "source": manifest["source"], "scenario": manifest["scenario"],
             "runs_per_controller": manifest["runs_per_grid_point"], "seed": manifest["seed"],
             "planned": manifest["planned"], "in_table": len(t["key"]), "fmus": manifest["fmus"],
-            "engine": manifest["engine"], "wall_time_s": manifest["wall_time"], "commit": commit(), "note": note,
+            "engine": manifest["engine"], "wall_time_s": manifest["wall_time"], "commit": at or commit(), "note": note,
             "criterion": "completes, finite metrics, ss_error_max <= 2 abs(eps) + 0.15 rad (last 20 % of the run)",
             "rates": r, "target": {"controller": TARGET[0], "rate": TARGET[1], "met": bool(target_rate >= TARGET[1])},
             "failures": failures(t, controllers, params), "parameters": params,
-            "worker_peak_mb_max": max(peaks, default=math.nan)}
+            "worker_peak_mb_max": max(peaks, default=math.nan), "tighter": tighter(t, controllers),
+            "correlations": correlations(t, controllers, params)}
 
 
 def markdown(s: Mapping[str, Any]) -> str:
@@ -130,7 +181,23 @@ def markdown(s: Mapping[str, Any]) -> str:
                      f"{100 * r['rate_low']:.1f}-{100 * r['rate_high']:.1f} % |")
     t = s["target"]
     lines += ["", f"Target: {t['controller']} passes >= {100 * t['rate']:.0f} % of its runs: "
-                  f"**{'met' if t['met'] else 'not met'}**.", "", "## The failures", ""]
+                  f"**{'met' if t['met'] else 'not met'}**.", "", "## Tighter bounds", "",
+              "The steady-state error maximum (rad, last 20 % of the run) and the fraction of runs within "
+              "tighter bounds than the criterion's: 0.05 rad (the gain study's nominal bound), 0.1 rad and "
+              "2 abs(eps) = 0.2 rad (the method's residual).", "",
+              "| controller | median | 99th pct | max | " + " | ".join(f"<= {b:g} rad" for b in TIGHTER) + " |",
+              "|---|---|---|---|" + "---|" * len(TIGHTER)]
+    for c, row in s["tighter"].items():
+        lines.append(f"| {c} | {row.get('median', math.nan):.3g} | {row.get('p99', math.nan):.3g} | "
+                     f"{row.get('max', math.nan):.3g} | " + " | ".join(f"{100 * row[f'<= {b:g}']:.1f} %" for b in TIGHTER) + " |")
+    lines += ["", "## What the large steady-state errors have in common", "",
+              "Pearson r of the steady-state error maximum with the drawn parameters and the initial "
+              "attitude, per controller (the five largest |r|):", ""]
+    for c, rs in s["correlations"]["ss_error_max"].items():
+        lines.append(f"- {c}: " + ", ".join(f"`{n}` {r:+.2f}" for n, r in list(rs.items())[:5]))
+    lines += ["", "Between the controllers, on the same draws: " + ", ".join(
+        f"{k} r = {v:+.2f}" for k, v in s["correlations"]["between_controllers"].items()) + ".", ""]
+    lines += ["## The failures", ""]
     for c, f in s["failures"].items():
         lines.append(f"### {c}: {f['count']} failed or errored")
         lines.append("")
@@ -160,8 +227,9 @@ def main(argv: Sequence[str] | None = None) -> None:
                     help="the campaign's output directory (default results/campaigns/monte_carlo)")
     ap.add_argument("--note", default="", help="a sentence for the summary (e.g. how many runs and why)")
     ap.add_argument("--results", default=str(RESULTS), metavar="DIR", help="where to write (default studies/results)")
+    ap.add_argument("--commit", default="", help="the commit the runs were computed at (default: HEAD)")
     args = ap.parse_args(argv)
-    s = summary(Path(args.campaign), args.note)
+    s = summary(Path(args.campaign), args.note, args.commit)
     out = Path(args.results)
     out.mkdir(parents=True, exist_ok=True)
     (out / "monte_carlo.json").write_text(json.dumps(s, indent=1, allow_nan=True) + "\n")

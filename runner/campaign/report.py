@@ -117,9 +117,11 @@ def plot_scatter(cols: Mapping[str, Sequence[Any]], controllers: Sequence[str], 
     for ax in axes[len(numeric):]:
         ax.set_visible(False)
     handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="upper center", ncol=len(controllers), fontsize=9, frameon=False)
     fig.suptitle("steady-state error max against each varied parameter (x: failed run)", fontsize=10, y=0.995)
-    fig.tight_layout(rect=(0.0, 0.0, 1.0, 0.95))
+    height = 3.0 * nrow + 0.6                        # inches: the title, the legend, the panels
+    fig.legend(handles, labels, loc="upper center", ncol=len(controllers), fontsize=9, frameon=False,
+               bbox_to_anchor=(0.5, 1.0 - 0.25 / height))
+    fig.tight_layout(rect=(0.0, 0.0, 1.0, 1.0 - 0.55 / height))
     return save_png(fig, path)
 
 
