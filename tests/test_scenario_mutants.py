@@ -84,3 +84,45 @@ def test_setpoint_after_the_last_segment_is_the_last_segments():
 def test_unknown_paper_scenario_names_the_choices():
     with pytest.raises(ValueError, match=r"^unknown paper scenario 3: 1 or 2$"):
         paper_scenario(3)
+
+
+# ---------------------------------------------------------------- the setpoint schedule as text
+# The ScenarioSignals FMU's `setpoints` parameter: "until theta_d psi_d" segments (s, rad, rad)
+# separated by "; ", numbers in repr so that they read back bit for bit.
+
+from auvtf.scenario import SetpointSegment, parse_setpoints, setpoints_text  # noqa: E402
+
+
+def test_setpoints_text_is_the_documented_form_and_reads_back_bit_for_bit():
+    segments = (SetpointSegment(500.0, 1.3089969389957472, 0.1), SetpointSegment(1000.0, -0.1 + 0.2, -2e-17))
+    text = setpoints_text(segments)
+    assert text == "500.0 1.3089969389957472 0.1; 1000.0 0.1 -2e-17"
+    assert parse_setpoints(text) == segments
+    assert parse_setpoints(" 800 1.5 0 ;; ") == (SetpointSegment(800.0, 1.5, 0.0),)   # empty parts skipped
+    assert len(parse_setpoints("1 0 0;; 2 0 0")) == 2                                 # ... not the end
+    assert parse_setpoints("1 0 0; 2 0.5 -0.5; 3 1 1")[1] == SetpointSegment(2.0, 0.5, -0.5)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("", "at least one segment 'until theta_d psi_d' is needed"),
+    (" ; ", "at least one segment 'until theta_d psi_d' is needed"),
+    ("800 1.5", "segment '800 1.5' must be 'until theta_d psi_d'"),
+    ("800 1.5 0 0", "segment '800 1.5 0 0' must be 'until theta_d psi_d'"),
+    ("800 up 0", "segment '800 up 0' is not three numbers"),
+    ("800 nan 0", "segment '800 nan 0' has a non-finite number"),
+    ("inf 0 0", "segment 'inf 0 0' has a non-finite number"),
+    ("800 0 -inf", "segment '800 0 -inf' has a non-finite number"),
+    ("500 0 0; 500 1 0", "the 'until' times must increase"),
+    ("500 0 0; 900 1 0; 700 1 0", "the 'until' times must increase"),
+    ("0 0 0", "the last 'until' must be > 0"),
+    ("-5 0 0", "the last 'until' must be > 0"),
+])
+def test_malformed_setpoints_are_refused_with_the_reason(text, message):
+    with pytest.raises(ValueError) as exc:
+        parse_setpoints(text)
+    assert str(exc.value) == message
+
+
+def test_a_last_until_just_above_zero_and_increasing_times_are_accepted():
+    assert parse_setpoints("-2 0 0; 0.5 1 0")[-1].until == 0.5     # only the last must be > 0
+    assert parse_setpoints("0.25 0 0")[0].until == 0.25           # > 0, not > 1
