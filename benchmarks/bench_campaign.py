@@ -6,16 +6,16 @@ For Scenario 1 with the proposed controller (8000 steps, full 800 s), each repea
 this order:
 
 - **bare run**: one co-simulation and its metrics in a plain process, exactly what a task does
-  (``master.simulate`` + ``compute_metrics``), the median of a few runs after a warm-up run;
+  (``master.simulate`` + ``compute_metrics``), the mean of a few runs after a warm-up run;
 - **1 worker / 2 workers**: ``--tasks`` tasks per worker (identical runs under distinct keys) on a
   local cluster of that many workers (``runner.campaign.engine.Engine.local``), from the first
   submit to the last outcome collected; throughput = tasks / that wall time (cluster start and
   FMU shipping are measured apart, once);
 - **overhead**: (wall time per task on 1 worker - bare run) / bare run: everything the engine adds
   to a run (scheduling, transfer of the task and of its outcome, collection, running in a worker
-  thread); also split into the part outside the task (wall per task - the task's own time measured
-  inside the worker), the part inside it (the task's time - the bare run) and the idle time of a
-  worker between two of its tasks;
+  thread); also split into the part outside the task (wall per task - the mean of the tasks' own
+  times measured inside the worker), the part inside it (that mean - the bare run) and the idle
+  time of a worker between two of its tasks (means within a repeat: the split adds up);
 - **memory**: every worker's resident set after the tasks and its peak (``ru_maxrss``).
 
 Scaling = 2-worker throughput / 1-worker throughput. Medians over the repeats (the configurations
@@ -112,7 +112,8 @@ def engine_batch(engine: Engine, n: int, tag: str) -> Dict[str, Any]:
     for worker in {o["worker"] for o in outcomes}:
         mine = sorted((o for o in outcomes if o["worker"] == worker), key=lambda o: o["started"])
         gaps += [b["started"] - a["finished"] for a, b in zip(mine, mine[1:])]
-    return {"tasks": n, "wall_s": wall, "task_time_s": statistics.median(o["task_time"] for o in outcomes),
+    return {"tasks": n, "wall_s": wall, "task_time_s": statistics.fmean(o["task_time"] for o in outcomes),
+            "task_time_median_s": statistics.median(o["task_time"] for o in outcomes),
             "gap_s": statistics.median(gaps) if gaps else 0.0,
             "throughput_runs_per_s": n / wall, "memory": list(engine.client.run(_worker_memory).values())}
 
@@ -129,7 +130,7 @@ def start(workers: int, fmu_dir: Path) -> Dict[str, Any]:
 def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
     """The headline numbers (medians over the repeats) and whether each target is met."""
     med = statistics.median
-    bare = [med(r["bare_s"]) for r in samples["repeats"]]
+    bare = [statistics.fmean(r["bare_s"]) for r in samples["repeats"]]
     one = [r["one_worker"] for r in samples["repeats"]]
     two = [r["two_workers"] for r in samples["repeats"]]
     scaling = [b["throughput_runs_per_s"] / a["throughput_runs_per_s"] for a, b in zip(one, two)]
