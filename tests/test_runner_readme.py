@@ -45,7 +45,7 @@ text between
 
 STUDY_BLOCKS = ("results", "coupling", "gains")
 #: The blocks made from the committed files (no study needed).
-COMMITTED_BLOCKS = ("gains", "speed", "instructions", "mutation", "fuzz")
+COMMITTED_BLOCKS = ("gains", "speed", "instructions", "mutation", "fuzz", "monte_carlo", "campaign_bench")
 
 
 def _write(tmp_path: Path, doc=DOC) -> Path:
@@ -369,3 +369,39 @@ def test_the_mutation_block_names_the_last_whole_core_run(tmp_path):
     text = mutation_block(doc)
     assert ("The last run of the whole core (2026-12-15T12:00:00Z): 2000 mutants in 42.0 min wall "
             "(mean load average 1.2 on the 2 CPUs); target: under 45 min.") in text
+
+
+MONTE_CARLO = {
+    "campaign": "monte_carlo", "scenario": "scenario1", "runs_per_controller": 200, "seed": 7, "commit": "abc1234",
+    "wall_time_s": 90.0, "engine": "2 workers", "criterion": "ss_error_max <= 0.35 rad",
+    "rates": {"proposed": {"runs": 200, "passed": 199, "rate": 0.995, "rate_low": 0.9724, "rate_high": 0.9991},
+              "comparison1": {"runs": 200, "passed": 150, "rate": 0.75, "rate_low": 0.6859, "rate_high": 0.8048}},
+    "target": {"controller": "proposed", "rate": 0.99, "met": True},
+    "tighter": {"proposed": {"<= 0.05": 0.31, "median": 0.0841, "max": 0.2101}},
+}
+
+
+def test_monte_carlo_block_carries_rates_intervals_and_the_spread():
+    from runner.study.readme_bench import monte_carlo_block
+    text = monte_carlo_block(MONTE_CARLO)
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")[1:]]
+            for line in text.splitlines() if line.startswith("| ") and "controller" not in line}
+    assert rows["Proposed"] == ["199 / 200", "97.2 % - 99.9 %", "0.084", "0.210", "31.0 %"]
+    assert rows["Comparison 1"] == ["150 / 200", "68.6 % - 80.5 %", "n/a", "n/a", "n/a"]
+    assert "200 draws per controller, seed 7, commit abc1234, 1.5 min on 2 workers" in text
+    assert "Target: Proposed passes >= 99 % (met)." in text
+    missed = dict(MONTE_CARLO, target={"controller": "proposed", "rate": 0.99, "met": False})
+    assert "(**not met**)" in monte_carlo_block(missed)
+
+
+def test_campaign_bench_block_states_each_target_and_the_load():
+    from runner.study.readme_bench import campaign_bench_block
+    doc = {"summary": {"scaling": 1.84, "scaling_target": 1.8, "scaling_met": True, "overhead_fraction": 0.061,
+                       "overhead_target": 0.05, "overhead_met": False, "worker_peak_mb_max": 120.4,
+                       "memory_target_mb": 300, "memory_met": True, "repeats": 5,
+                       "load_average_before": [0.1, 0.2, 0.3], "load_average_after": [1.0, 0.5, 0.4]}}
+    text = campaign_bench_block(doc)
+    assert "| 2 workers / 1 worker throughput | 1.84 x | >= 1.8 x | met |" in text
+    assert "| per-task overhead / a bare Scenario 1 run | 6.1 % | <= 5.0 % | **not met** |" in text
+    assert "| worker peak memory | 120 MB | <= 300 MB | met |" in text
+    assert "Load average before / after: 0.1 0.2 0.3 / 1.0 0.5 0.4" in text

@@ -17,6 +17,9 @@ Blocks and sources (``SOURCES``):
 - ``instructions``: ``benchmarks/results/instructions.json`` (``python benchmarks/bench_instructions.py``);
 - ``mutation``: ``benchmarks/results/mutation.json`` (``python benchmarks/mutation.py``);
 - ``fuzz``: ``benchmarks/results/fuzz.json`` (``python -m runner fuzz --cases 10000 --json ...``).
+- ``monte_carlo``: ``studies/results/monte_carlo.json`` (``python studies/monte_carlo.py`` after
+  ``python -m runner campaign monte_carlo``); ``campaign_bench``: ``benchmarks/results/campaign.json``
+  (``python benchmarks/bench_campaign.py``).
 """
 
 from __future__ import annotations
@@ -152,6 +155,10 @@ SOURCES: Dict[str, Source] = {
     "mutation": Source("--mutation", "benchmarks/results/mutation.json", "python benchmarks/mutation.py"),
     "fuzz": Source("--fuzz", "benchmarks/results/fuzz.json",
                    "python -m runner fuzz --cases 10000 --json benchmarks/results/fuzz.json"),
+    "monte_carlo": Source("--monte-carlo", "studies/results/monte_carlo.json",
+                          "python -m runner campaign monte_carlo, then python studies/monte_carlo.py"),
+    "campaign_bench": Source("--campaign-bench", "benchmarks/results/campaign.json",
+                             "python benchmarks/bench_campaign.py"),
 }
 
 #: block -> (its source, or None for the code; the function that makes it from the source's JSON).
@@ -160,6 +167,8 @@ BLOCKS: Dict[str, Tuple[Optional[str], Callable[..., str]]] = {
     "faults": ("results", faults_table), "gains": (None, gains_table),
     "speed": ("bench", readme_bench.speed_block), "instructions": ("instructions", readme_bench.instructions_block),
     "mutation": ("mutation", readme_bench.mutation_block), "fuzz": ("fuzz", readme_bench.fuzz_block),
+    "monte_carlo": ("monte_carlo", readme_bench.monte_carlo_block),
+    "campaign_bench": ("campaign_bench", readme_bench.campaign_bench_block),
 }
 
 

@@ -215,3 +215,51 @@ def fuzz_block(doc: Mapping[str, Any], source: str = "fuzz.json") -> str:
             f"{len(fmus)} FMUs x {doc['cases_per_fmu']:,} cases = {cases:,} cases ({calls:,} FMI calls){how}: "
             f"{counts} ({such}); {anomalies} anomalies of any kind.")
     return text + "\n"
+
+
+# --------------------------------------------------------------------------- campaigns
+
+def monte_carlo_block(doc: Mapping[str, Any], source: str = "monte_carlo.json") -> str:
+    """The Monte Carlo study per controller: runs passed (with the 95 % interval) and how the
+    steady-state error is distributed (studies/monte_carlo.py's summary of the campaign table)."""
+    rates: Mapping[str, Mapping[str, Any]] = _key(doc, "rates", source)
+    tighter: Mapping[str, Mapping[str, Any]] = doc.get("tighter", {})
+    rows = []
+    for c, r in rates.items():
+        t = tighter.get(c, {})
+        cells = [f"{r['passed']} / {r['runs']}", f"{_percent(r['rate_low'])} - {_percent(r['rate_high'])}"]
+        cells += [f"{t[k]:.3f}" if k in t else "n/a" for k in ("median", "max")]
+        cells += [_percent(t["<= 0.05"]) if "<= 0.05" in t else "n/a"]
+        rows.append([label(c)] + cells)
+    goal = doc.get("target", {})
+    after = [f"`python -m runner campaign {doc['campaign']}` ({doc['scenario']}, {doc['runs_per_controller']} "
+             f"draws per controller, seed {doc['seed']}, commit {doc.get('commit', 'not recorded')}, "
+             f"{doc['wall_time_s'] / 60:.1f} min on {doc.get('engine', 'the engine')}); pass: {doc['criterion']}."
+             + (f" Target: {label(goal['controller'])} passes >= {100 * goal['rate']:.0f} % "
+                f"({'met' if goal.get('met') else '**not met**'})." if goal else "")]
+    return _block(["controller", "passed", "95 % interval", "steady e max, median (rad)",
+                   "steady e max, largest (rad)", "runs within 0.05 rad"], rows, after)
+
+
+def campaign_bench_block(doc: Mapping[str, Any], source: str = "campaign.json") -> str:
+    """The campaign engine's benchmark (benchmarks/bench_campaign.py): scaling, overhead, memory."""
+    s: Mapping[str, Any] = _key(doc, "summary", source)
+
+    def verdict(key: str) -> str:
+        return "met" if s.get(key) else "**not met**"
+    rows = [["2 workers / 1 worker throughput", f"{s['scaling']:.2f} x", f">= {s['scaling_target']:g} x",
+             verdict("scaling_met")],
+            ["per-task overhead / a bare Scenario 1 run", _percent(s["overhead_fraction"]),
+             f"<= {_percent(s['overhead_target'])}", verdict("overhead_met")],
+            ["worker peak memory", f"{s['worker_peak_mb_max']:.0f} MB", f"<= {s['memory_target_mb']:g} MB",
+             verdict("memory_met")]]
+    before, after_load = s.get("load_average_before"), s.get("load_average_after")
+    load = ("" if before is None else
+            f" Load average before / after: {_loads(before)} / {_loads(after_load)} (2 CPUs);"
+            " the scaling needs both CPUs free.")
+    return _block(["measure", "measured", "target", ""], rows,
+                  [f"`python benchmarks/bench_campaign.py`, medians of {s.get('repeats', 'n/a')} repeats.{load}"])
+
+
+def _loads(x: Any) -> str:
+    return "n/a" if x is None else (f"{x:.1f}" if isinstance(x, (int, float)) else " ".join(f"{v:.1f}" for v in x))
