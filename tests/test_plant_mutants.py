@@ -83,3 +83,60 @@ def test_output_quaternion_near_identity_is_not_flipped():
     q = (math.cos(0.1), math.sin(0.1), 0.0, 0.0)
     out = Remus100Attitude(PlantParams(roll_mode="free"), PlantState(q)).output_values()
     assert out[9:13] == pytest.approx(q, abs=1e-15)
+
+
+# ------------------------------------------------------------------- the generic RK4 (rk4_any)
+# Truth: classic RK4 on y' = lambda y advances one step by the degree-4 Taylor polynomial of
+# exp(lambda h) exactly; on a constant derivative it is exact; the quaternion is renormalized.
+
+from auvtf.plant import PLANT_MODELS, rk4_any, rk4_steps, rate_function  # noqa: E402
+
+
+def _linear_rates(lam):
+    """The 10-state attitude layout: quaternion still, rates p, q, r with y' = lam * y, position
+    moving at the rates (so that every stage's rate values reach the update)."""
+    def f(q0, q1, q2, q3, p, q, r, tx, ty, tz):
+        return (0.0, 0.0, 0.0, 0.0, lam * p + tx, lam * q + ty, lam * r + tz, p, q, r)
+    return f
+
+
+def test_rk4_any_is_rk4_on_a_linear_ode():
+    lam, h = -0.7, 0.3
+    z = lam * h
+    growth = 1.0 + z + z * z / 2.0 + z ** 3 / 6.0 + z ** 4 / 24.0
+    y0 = (1.0, 0.0, 0.0, 0.0, 0.2, -0.5, 1.5, 0.0, 0.0, 0.0)
+    y1 = rk4_any(_linear_rates(lam), y0, (0.0, 0.0, 0.0), h, 1)
+    assert y1[4:7] == pytest.approx([growth * w for w in y0[4:7]], rel=1e-14)
+    # position: integral of the rates, RK4 weights (1, 2, 2, 1)/6 of the stage rates
+    stage = [1.0, 1.0 + z / 2.0, 1.0 + z / 2.0 + z * z / 4.0, 1.0 + z + z * z / 2.0 + z ** 3 / 4.0]
+    weight = h / 6.0 * (stage[0] + 2.0 * (stage[1] + stage[2]) + stage[3])
+    assert y1[7:10] == pytest.approx([weight * w for w in y0[4:7]], rel=1e-14)
+    y2 = rk4_any(_linear_rates(lam), y0, (0.0, 0.0, 0.0), h, 2)
+    assert y2[4:7] == pytest.approx([growth * growth * w for w in y0[4:7]], rel=1e-14)
+
+
+def test_rk4_any_holds_the_torques_and_renormalizes_the_quaternion():
+    y0 = (0.6, 0.0, 0.0, 0.8, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0)
+    y1 = rk4_any(_linear_rates(0.0), y0, (0.1, -0.2, 0.3), 0.5, 2)      # constant derivative: exact
+    assert y1[4:7] == pytest.approx((0.1, -0.2, 0.3), abs=1e-15)
+    assert y1[7:10] == pytest.approx((1.0 + 0.05, 2.0 - 0.1, 3.0 + 0.15), abs=1e-15)   # t^2/2 of the torque
+    scaled = (1.2, 0.0, 0.0, 1.6) + y0[4:]                              # |q| = 2: renormalized
+    assert rk4_any(_linear_rates(0.0), scaled, (0.0, 0.0, 0.0), 0.1, 1)[:4] == pytest.approx((0.6, 0.0, 0.0, 0.8))
+
+
+def test_rk4_any_is_the_attitude_plants_general_stepper_bit_for_bit():
+    f = rate_function(PlantParams(roll_mode="free"))
+    y = (0.9, 0.1, -0.3, 0.2, 0.4, -0.1, 0.2, 1.0, 2.0, 3.0)
+    assert rk4_any(f, y, (0.3, 2.0, -1.0), 0.02, 5) == rk4_steps(f, y, (0.3, 2.0, -1.0), 0.02, 5)
+
+
+def test_attitude_plants_fmu_outputs_end_with_zero_body_velocity():
+    plant = Remus100Attitude(PlantParams(), PlantState(QUAT))
+    out = plant.fmu_output_values()
+    assert out[:-2] == plant.output_values() and out[-2:] == (0.0, 0.0)
+
+
+def test_unknown_plant_model_is_refused_with_the_choices():
+    with pytest.raises(ValueError) as exc:
+        PlantParams(model="7dof").validate()
+    assert str(exc.value) == f"invalid parameter model = '7dof': must be one of {PLANT_MODELS}"
