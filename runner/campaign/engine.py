@@ -61,6 +61,7 @@ from auvtf.scenario import Scenario
 
 from ..common import interrupt
 from ..common.errors import Interrupted, RunnerError, SimulationError, UsageError
+from ..common.process import exit_process
 from ..cosim.faults import Fault
 
 TRACE_ENV = "AUVTF_CAMPAIGN_TRACE"
@@ -139,17 +140,10 @@ _EXIT_GUARD: List[bool] = []
 
 
 def _exit_without_destructors() -> None:
-    """atexit (registered last, so run first): the other exit callbacks, then ``os._exit``."""
+    """atexit (registered last, so run first): the runner's own exit path, which runs the other
+    exit callbacks, flushes and leaves with ``os._exit``."""
     atexit.unregister(_exit_without_destructors)
-    try:
-        atexit._run_exitfuncs()
-    finally:
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, ValueError):
-                pass
-        os._exit(0)
+    exit_process(0)
 
 
 def guard_exit() -> None:
