@@ -1,6 +1,6 @@
 """The campaign engine (issue 13): scaling over workers, per-task overhead, worker memory.
 
-    python benchmarks/bench_campaign.py [--repeat N] [--tasks N] [--out FILE]
+    python benchmarks/bench_campaign.py [--repeat N] [--tasks N] [--pairs N] [--out FILE]
 
 For Scenario 1 with the proposed controller (8000 steps, full 800 s), each repeat measures, in
 this order:
@@ -11,11 +11,17 @@ this order:
   local cluster of that many workers (``runner.campaign.engine.Engine.local``), from the first
   submit to the last outcome collected; throughput = tasks / that wall time (cluster start and
   FMU shipping are measured apart, once);
-- **overhead**: (wall time per task on 1 worker - bare run) / bare run: everything the engine adds
-  to a run (scheduling, transfer of the task and of its outcome, collection, running in a worker
-  thread); also split into the part outside the task (wall per task - the mean of the tasks' own
-  times measured inside the worker), the part inside it (that mean - the bare run) and the idle
-  time of a worker between two of its tasks (means within a repeat: the split adds up);
+- **overhead** = the part outside the task + the part inside it, each a fraction of a bare run:
+  - *outside* (scheduling, transfer of the task and of its outcome, collection): from the
+    1-worker batches, (wall time per task - the mean of the tasks' own times measured inside the
+    worker) / that mean. Tasks are pipelined as in a campaign, so this is what a campaign pays;
+  - *inside* (running in a worker thread beside Dask's event loop): in pairs, one bare run in a
+    persistent plain process (``BareServer``) and one task alone on the 1-worker cluster, the
+    order alternating; the median over the pairs of (task's own time - bare run) / bare run.
+    Pairs because this machine's speed drifts by up to 40 % over seconds (the same bare run takes
+    0.55 to 0.95 s): runs measured blocks apart differ by the drift, a pair's two runs seconds
+    apart hardly;
+  - the idle time of a worker between two of its tasks (from the batches);
 - **memory**: every worker's resident set after the tasks and its peak (``ru_maxrss``).
 
 Scaling = 2-worker throughput / 1-worker throughput. Medians over the repeats (the configurations
@@ -77,6 +83,65 @@ print(json.dumps(times[1:]))
 """
 
 
+SERVER = """
+import sys, time
+sys.path[:0] = {paths!r}
+from auvtf.scenario import paper_scenario
+from runner.cosim import master
+from runner.study.metrics import compute_metrics
+sc = paper_scenario(1)
+def once():
+    t0 = time.perf_counter()
+    r = master.simulate(sc, {controller!r}, fmu_dir={fmu_dir!r})
+    compute_metrics(r.columns, sc.torque_limit)
+    return time.perf_counter() - t0
+once()
+print("ready", flush=True)
+for line in sys.stdin:
+    print(repr(once()), flush=True)
+"""
+
+
+class BareServer:
+    """A plain process that runs one bare run (simulate + metrics) per request, after a warm-up."""
+
+    def __init__(self, fmu_dir: Path) -> None:
+        code = SERVER.format(paths=[str(ROOT / "fmu_src"), str(ROOT)], controller=CONTROLLER, fmu_dir=str(fmu_dir))
+        self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     text=True)
+        if self.proc.stdout.readline().strip() != "ready":
+            raise RuntimeError("the bare-run process did not start")
+
+    def run(self) -> float:
+        self.proc.stdin.write("run\n")
+        self.proc.stdin.flush()
+        return float(self.proc.stdout.readline())
+
+    def close(self) -> None:
+        self.proc.stdin.close()
+        self.proc.wait(timeout=30)
+
+
+def paired(engine: Engine, server: BareServer, n: int, tag: str) -> List[Dict[str, float]]:
+    """``n`` pairs of one bare run and one task alone on ``engine`` (order alternating)."""
+    pairs = []
+    for i in range(n):
+        record: Dict[str, float] = {}
+        for what in (("bare", "task") if i % 2 == 0 else ("task", "bare")):
+            if what == "bare":
+                record["bare_s"] = server.run()
+                continue
+            outcomes: List[Dict[str, Any]] = []
+            t0 = time.perf_counter()
+            engine.run(_tasks(1, f"{tag}-{i}"), lambda task, o: outcomes.append(o))
+            record["wall_s"] = time.perf_counter() - t0
+            if outcomes[0]["status"] != "ok":
+                raise RuntimeError(f"benchmark run failed: {outcomes[0]['message']}")
+            record["task_time_s"] = outcomes[0]["task_time"]
+        pairs.append(record)
+    return pairs
+
+
 def bare_runs(fmu_dir: Path, n: int) -> List[float]:
     """Seconds of ``n`` runs (+ metrics) in a fresh plain process, after one warm-up run."""
     code = BARE.format(paths=[str(ROOT / "fmu_src"), str(ROOT)], n=n, controller=CONTROLLER, fmu_dir=str(fmu_dir))
@@ -134,9 +199,10 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
     one = [r["one_worker"] for r in samples["repeats"]]
     two = [r["two_workers"] for r in samples["repeats"]]
     scaling = [b["throughput_runs_per_s"] / a["throughput_runs_per_s"] for a, b in zip(one, two)]
-    overhead = [(a["wall_s"] / a["tasks"] - t) / t for a, t in zip(one, bare)]
+    pairs = [p for r in samples["repeats"] for p in r["pairs"]]
     engine_only = [(a["wall_s"] / a["tasks"] - a["task_time_s"]) / a["task_time_s"] for a in one]
-    in_task = [(a["task_time_s"] - t) / t for a, t in zip(one, bare)]
+    in_task = [(p["task_time_s"] - p["bare_s"]) / p["bare_s"] for p in pairs]
+    overhead = [med(engine_only) + med(in_task)]
     memory = [m for r in samples["repeats"] for key in ("one_worker", "two_workers") for m in r[key]["memory"]]
     rss, peak = max(m["rss_mb"] for m in memory), max(m["peak_mb"] for m in memory)
     return {
@@ -153,6 +219,7 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
         "cluster_start_s": samples["start"], "fmu_ship_s": samples["ship"],
         "load_average_before": samples["load_before"], "load_average_after": samples["load_after"],
         "repeats": len(samples["repeats"]), "tasks_per_worker": samples["tasks_per_worker"],
+        "overhead_pairs": len(pairs),
     }
 
 
@@ -168,10 +235,12 @@ def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
              f"| throughput, 1 worker | {s['throughput_1_worker_runs_per_s']:.3f} runs/s | |",
              f"| throughput, 2 workers | {s['throughput_2_workers_runs_per_s']:.3f} runs/s | |",
              f"| scaling 2 vs 1 worker | {s['scaling']:.2f} x | >= {TARGET_SCALING} ({ok[s['scaling_met']]}) |",
-             f"| per-task overhead vs bare run | {100 * s['overhead_fraction']:.1f} % | <= {100 * TARGET_OVERHEAD:.0f} % "
+             f"| per-task overhead vs bare run (outside + inside) | "
+             f"{100 * s['overhead_fraction']:.1f} % | <= {100 * TARGET_OVERHEAD:.0f} % "
              f"({ok[s['overhead_met']]}) |",
              f"| of it outside the task (scheduling, transfer, collection) | {100 * s['overhead_outside_task_fraction']:.1f} % | |",
-             f"| of it inside the task (the same run in a worker thread vs the bare run) | "
+             f"| of it inside the task (the same run in a worker thread vs the bare run; median of "
+             f"{s['overhead_pairs']} pairs) | "
              f"{100 * s['overhead_in_task_fraction']:.1f} % | |",
              f"| idle time of a worker between two tasks (median) | {s['gap_between_tasks_ms']:.1f} ms | |",
              f"| worker memory, resident / peak (max over workers) | {s['worker_rss_mb_max']:.0f} / "
@@ -180,18 +249,21 @@ def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def measure(repeat: int, tasks: int, fmu_dir: Path) -> Dict[str, Any]:
+def measure(repeat: int, tasks: int, fmu_dir: Path, pairs: int = 8) -> Dict[str, Any]:
     samples: Dict[str, Any] = {"load_before": [round(x, 2) for x in os.getloadavg()], "repeats": [],
                                "tasks_per_worker": tasks}
     one, two = start(1, fmu_dir), start(2, fmu_dir)
     samples["start"], samples["ship"] = two["start_s"], two["ship_s"]
+    server = BareServer(fmu_dir)
     try:
         for r in range(repeat):
-            print(f"repeat {r + 1}/{repeat}: bare, 1 worker, 2 workers ...", file=sys.stderr, flush=True)
+            print(f"repeat {r + 1}/{repeat}: bare, 1 worker, 2 workers, {pairs} pairs ...", file=sys.stderr, flush=True)
             samples["repeats"].append({"bare_s": bare_runs(fmu_dir, 3),
                                        "one_worker": engine_batch(one["engine"], tasks, f"1-{r}"),
-                                       "two_workers": engine_batch(two["engine"], 2 * tasks, f"2-{r}")})
+                                       "two_workers": engine_batch(two["engine"], 2 * tasks, f"2-{r}"),
+                                       "pairs": paired(one["engine"], server, pairs, f"p-{r}")})
     finally:
+        server.close()
         one["engine"].close()
         two["engine"].close()
     samples["load_after"] = [round(x, 2) for x in os.getloadavg()]
@@ -202,11 +274,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3, help="repeats (default 3)")
     ap.add_argument("--tasks", type=int, default=12, help="tasks per worker and repeat (default 12)")
+    ap.add_argument("--pairs", type=int, default=8, help="overhead pairs per repeat (default 8)")
     ap.add_argument("--out", default=str(RESULTS / "campaign.json"), help="the JSON (default benchmarks/results/campaign.json)")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench_campaign_") as tmp:
         build_fmu.build_all(out_dir=Path(tmp), log=None)
-        samples = measure(args.repeat, args.tasks, Path(tmp))
+        samples = measure(args.repeat, args.tasks, Path(tmp), args.pairs)
     machine = {"created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                "cpu": f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}",
                "python": platform.python_version(), "dask": md.version("dask"), "distributed": md.version("distributed")}

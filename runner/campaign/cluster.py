@@ -24,9 +24,17 @@ import sys
 from typing import NoReturn, Optional, Sequence
 
 
-#: Worker settings of the local cluster: no statistical profiler (it samples the running task's
-#: stack every 10 ms on the worker's event loop, taking the GIL from the co-simulation).
-QUIET_WORKERS = {"distributed.worker.profile.enabled": False}
+#: Worker settings of the local cluster. A task (one co-simulation) runs in a worker thread; every
+#: wake-up of the worker's event loop takes the GIL from it. So: no statistical profiler (it samples
+#: the running task's stack every 10 ms), and the event loop's periodic diagnostics at 1 s and 10 s
+#: instead of 20 ms (the tick that detects a blocked loop), 100 ms (the memory monitor, which still
+#: pauses or spills within a second) and 500 ms (the system monitor, feeding the dashboard only).
+#: Measured with benchmarks/bench_campaign.py's pairs: a run in such a worker takes about 3 %
+#: longer than in a plain process, with Dask's defaults about 11 % longer.
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
+                 "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "10s",
+                 "distributed.worker.memory.monitor-interval": "1s"}
 
 
 def main(argv: Optional[Sequence[str]] = None) -> NoReturn:

@@ -257,8 +257,14 @@ def campaign_bench_block(doc: Mapping[str, Any], source: str = "campaign.json") 
     load = ("" if before is None else
             f" Load average before / after: {_loads(before)} / {_loads(after_load)} (2 CPUs);"
             " the scaling needs both CPUs free.")
+    split = ""
+    if "overhead_in_task_fraction" in s and "overhead_outside_task_fraction" in s:
+        split = (f" The overhead is {_percent(s['overhead_outside_task_fraction'])} outside the task (scheduling,"
+                 f" transfer, collection) plus {_percent(s['overhead_in_task_fraction'])} inside it (the same run in"
+                 f" a worker thread beside Dask's event loop, median of {s.get('overhead_pairs', 'n/a')} pairs with"
+                 " a bare run).")
     return _block(["measure", "measured", "target", ""], rows,
-                  [f"`python benchmarks/bench_campaign.py`, medians of {s.get('repeats', 'n/a')} repeats.{load}"])
+                  [f"`python benchmarks/bench_campaign.py`, medians of {s.get('repeats', 'n/a')} repeats.{split}{load}"])
 
 
 def _loads(x: Any) -> str:
