@@ -37,6 +37,13 @@ The coupling delay (``delay_steps``, ``auvtf.predictor``): with d > 0 the law is
 state predicted for the moment its command will act, and the saturation auxiliary systems compare
 the applied torque they receive with the command that produced it, d steps earlier, not with the
 latest command (otherwise a delayed loop looks saturated at every step).
+
+Roll (``roll_control``, beyond the paper; ``auvtf.roll``): ``"paper"`` is the paper's law, which
+leaves roll to the transverse function (with roll locked there is none). ``"gravity_tilt"`` adds
+the roll loop for a plant with free roll: the roll error goes to a PID whose moment is made by
+tilting the nose about the body z axis, and the law steers to that tilted, roll-following attitude
+(``auvtf.roll.steered_error``) with the tilt's rate as its reference rate. The output err_x..z
+stays the error to the setpoint's attitude.
 """
 
 from __future__ import annotations
@@ -48,6 +55,7 @@ from typing import Any, Dict, Mapping, Optional, Tuple
 
 from . import so3
 from .predictor import DelayPredictor
+from .roll import ROLL_CONTROL_MODES, ROLL_REST, RollTiltLoop, steered_error, twist_angle
 from .signals import (NONNEGATIVE, POSITIVE, RATE_SIGNALS, ROTATION_SIGNALS, Bounds, Signal, Vec2, check_finite,
                       check_range, param)
 from .so3 import Mat3, Vec3
@@ -109,6 +117,18 @@ class SharedControllerParams:
     rate_command_limit: float = param(0.5, "rad/s", "largest commanded pitch/yaw rate: u = [omega_c, "
                                       "alpha_dot] is scaled down as a whole beyond it (beyond the paper); "
                                       "0 = no limit (the paper's law)", bounds=NONNEGATIVE)
+    roll_control: str = param("paper", "", "roll with free roll: 'paper' (the paper's law) or 'gravity_tilt' "
+                              "(beyond the paper: a roll PID acting through a tilt of the nose, docs/controller.md)",
+                              choices=ROLL_CONTROL_MODES)
+    roll_bandwidth: float = param(0.8, "rad/s", "gravity_tilt: the roll loop's triple closed-loop pole", bounds=POSITIVE)
+    roll_inertia: float = param(0.242, "kg.m2", "gravity_tilt: nominal roll inertia with sway free (6-DOF "
+                                "REMUS100: 0.242)", bounds=POSITIVE)
+    roll_restoring: float = param(5.86, "N.m", "gravity_tilt: nominal restoring moment z_g W (6-DOF REMUS100: "
+                                  "5.86)", bounds=POSITIVE)
+    tilt_limit: float = param(0.1, "rad", "gravity_tilt: largest tilt of the nose the roll loop asks for",
+                              bounds=Bounds(0.0, 0.5 * math.pi))
+    tilt_rate_limit: float = param(0.03, "rad/s", "gravity_tilt: largest tilt rate fed forward to the law as its "
+                                   "reference rate", bounds=NONNEGATIVE)
 
 
 def validate_kinematic(substeps: int, rate_filter_time: float) -> None:
@@ -134,6 +154,13 @@ def validate_controller_params(params: Any, positive: Tuple[str, ...],
     check_range("predictor_torque_limit", params.predictor_torque_limit, 0.0)
     check_range("predictor_filter_time", params.predictor_filter_time, 0.0, low_open=False)
     check_range("rate_command_limit", params.rate_command_limit, 0.0, low_open=False)
+    if params.roll_control not in ROLL_CONTROL_MODES:
+        raise ValueError(f"invalid parameter roll_control = {params.roll_control!r}: must be one of "
+                         f"{ROLL_CONTROL_MODES}")
+    for name in ("roll_bandwidth", "roll_inertia", "roll_restoring"):
+        check_range(name, getattr(params, name), 0.0)
+    check_range("tilt_limit", params.tilt_limit, 0.0, high=0.5 * math.pi)
+    check_range("tilt_rate_limit", params.tilt_rate_limit, 0.0, low_open=False)
     for name in positive:
         check_range(name, getattr(params, name), 0.0)
     for name in nonnegative:
@@ -164,7 +191,8 @@ class SampledAttitudeController(ABC):
     state_fields: Tuple[str, ...] = (
         "alpha", "alpha_dot", "rho", "jac", "err", "omega_c", "omega_c_dot", "tau_cmd", "e_w",
         "t_prev", "_r_e_prev", "_roll_rate_prev", "_setpoint", "_r_d", "eps_sign",
-        "_commands_before", "_moment", "_measured_prev", "measured_omega", "law_state")
+        "_commands_before", "_moment", "_measured_prev", "measured_omega", "law_state",
+        "roll_state", "_reference_rate_prev")
 
     def __init__(self, shared: SharedControllerParams, *, kinematic_gain: Vec3,
                  error_of: ErrorSignal) -> None:
@@ -180,6 +208,11 @@ class SampledAttitudeController(ABC):
         self._substeps = shared.substeps
         self._rate_filter_time = shared.rate_filter_time
         self._rate_command_limit = shared.rate_command_limit
+        self._roll = (RollTiltLoop(shared.roll_bandwidth, shared.roll_inertia, shared.roll_restoring,
+                                   shared.tilt_limit, shared.tilt_rate_limit)
+                      if shared.roll_control == "gravity_tilt" else None)
+        self.roll_state = ROLL_REST
+        self._reference_rate_prev: Optional[Vec3] = None
         d = shared.delay_steps
         self.predictor = (DelayPredictor(d, shared.predictor_torque_limit, shared.predictor_filter_time)
                           if d > 0 else None)
@@ -242,7 +275,10 @@ class SampledAttitudeController(ABC):
         self.law_state = (rotation, omega)
         r_e = so3.matmul_tn(self._r_d, rotation)
         p, q, r = omega
-        u, self.rho, self.jac = self._kinematic_command(r_e, self.alpha, p, self.rho)
+        r_law, p_law, reference_rate = r_e, p, None
+        if self._roll is not None:
+            r_law, p_law, reference_rate = self._steer_roll(r_e, rotation, p, h)
+        u, self.rho, self.jac = self._kinematic_command(r_law, self.alpha, p_law, self.rho, reference_rate)
         omega_c = (u[0], u[1])
         self.alpha_dot = u[2]
         if h > 0.0:
@@ -259,10 +295,18 @@ class SampledAttitudeController(ABC):
         if before:
             self._commands_before = before[1:] + (self.tau_cmd,)
         self.tau_cmd = self._inner_command(rotation, omega)
-        self._r_e_prev = r_e
-        self._roll_rate_prev = p
+        self._r_e_prev = r_law
+        self._roll_rate_prev = p_law
+        self._reference_rate_prev = reference_rate
         self.t_prev = t
         return self.tau_cmd
+
+    def _steer_roll(self, r_e: Mat3, rotation: Mat3, p: float, h: float) -> Tuple[Mat3, float, Vec3]:
+        """The gravity-tilt roll loop (``auvtf.roll``): the error the law steers, the roll rate it
+        sees (none: roll is this loop's) and its reference rate (the tilt's)."""
+        phi_e = twist_angle(r_e)
+        self.roll_state, gamma_dot = self._roll.step(self.roll_state, h, phi_e, p, rotation[2][0])
+        return steered_error(r_e, phi_e, self.roll_state[1]), 0.0, (0.0, 0.0, gamma_dot)
 
     def _choose_eps_sign(self, theta_d: float, rotation: Mat3) -> None:
         """Eq. (19) at a setpoint change: eps = -abs(eps) sgn(theta_d - theta); a tie keeps the sign."""
@@ -320,14 +364,17 @@ class SampledAttitudeController(ABC):
         alpha = self.alpha + dt * self.alpha_dot
         rho = self.rho
         for _ in range(n - 1):
-            u, rho, _ = self._kinematic_command(self._r_e_prev, alpha, self._roll_rate_prev, rho)
+            u, rho, _ = self._kinematic_command(self._r_e_prev, alpha, self._roll_rate_prev, rho,
+                                                self._reference_rate_prev)
             alpha += dt * u[2]
         self.alpha = alpha
 
-    def _kinematic_command(self, r_e: Mat3, alpha: float, roll_rate: float, rho_prev: Vec3) -> Tuple[Vec3, Vec3, Mat3]:
+    def _kinematic_command(self, r_e: Mat3, alpha: float, roll_rate: float, rho_prev: Vec3,
+                           reference_rate: Optional[Vec3] = None) -> Tuple[Vec3, Vec3, Mat3]:
         """(u, rho, E): the kinematic law's u = [omega_y_c, omega_z_c, alpha_dot], scaled down as a
         whole where a rate exceeds ``rate_command_limit`` (module docstring)."""
-        u, rho, jac = self.kinematics.control(r_e, alpha, roll_rate, self._gain, self._error_of, rho_prev)
+        u, rho, jac = self.kinematics.control(r_e, alpha, roll_rate, self._gain, self._error_of, rho_prev,
+                                              reference_rate)
         lim = self._rate_command_limit
         if lim > 0.0:
             big = max(abs(u[0]), abs(u[1]))

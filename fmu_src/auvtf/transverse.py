@@ -79,13 +79,23 @@ class TransverseKinematics:
         """mu = G (p e1 - R_e^T omega_ref) with omega_ref = 0 (stabilization)."""
         return (g[0][0] * roll_rate, g[1][0] * roll_rate, g[2][0] * roll_rate)
 
+    @staticmethod
+    def tracking_drift(g: Mat3, r_e: Mat3, roll_rate: float, reference_rate: Vec3) -> Vec3:
+        """mu = G (p e1 - R_e^T omega_ref), omega_ref the desired attitude's rate in its own axes."""
+        w = so3.matvec_t(r_e, reference_rate)
+        return so3.matvec(g, (roll_rate - w[0], -w[1], -w[2]))
+
     def control(self, r_e: Mat3, alpha: float, roll_rate: float, gain: Vec3,
-                error_of: ErrorSignal, rho_prev: Optional[Vec3] = None) -> Tuple[Vec3, Vec3, Mat3]:
-        """(u, rho, E) with u = E^-1 (-diag(gain) error_of(rho) - mu) = [omega_y_c, omega_z_c, alpha_dot]."""
+                error_of: ErrorSignal, rho_prev: Optional[Vec3] = None,
+                reference_rate: Optional[Vec3] = None) -> Tuple[Vec3, Vec3, Mat3]:
+        """(u, rho, E) with u = E^-1 (-diag(gain) error_of(rho) - mu) = [omega_y_c, omega_z_c, alpha_dot].
+
+        ``reference_rate`` None is stabilization (omega_ref = 0, the paper's case)."""
         sin_a, cos_a = math.sin(alpha), math.cos(alpha)
         rho, g = self._error(r_e, sin_a, cos_a, rho_prev)
         e = error_of(rho)
-        mu = self.drift(g, roll_rate)
+        mu = (self.drift(g, roll_rate) if reference_rate is None
+              else self.tracking_drift(g, r_e, roll_rate, reference_rate))
         rhs = (-gain[0] * e[0] - mu[0], -gain[1] * e[1] - mu[1], -gain[2] * e[2] - mu[2])
         jac = self._jacobian(g, sin_a, cos_a)
         return so3.solve3(jac, rhs), rho, jac
