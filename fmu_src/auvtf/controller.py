@@ -212,7 +212,7 @@ class SampledAttitudeController(ABC):
                                    shared.tilt_limit, shared.tilt_rate_limit)
                       if shared.roll_control == "gravity_tilt" else None)
         self.roll_state = ROLL_REST
-        self._reference_rate_prev: Optional[Vec3] = None
+        self._reference_rate_prev: Vec3 = (0.0, 0.0, 0.0)      # the tilt's (gravity_tilt only)
         d = shared.delay_steps
         self.predictor = (DelayPredictor(d, shared.predictor_torque_limit, shared.predictor_filter_time)
                           if d > 0 else None)
@@ -297,7 +297,8 @@ class SampledAttitudeController(ABC):
         self.tau_cmd = self._inner_command(rotation, omega)
         self._r_e_prev = r_law
         self._roll_rate_prev = p_law
-        self._reference_rate_prev = reference_rate
+        if reference_rate is not None:
+            self._reference_rate_prev = reference_rate
         self.t_prev = t
         return self.tau_cmd
 
@@ -365,7 +366,7 @@ class SampledAttitudeController(ABC):
         rho = self.rho
         for _ in range(n - 1):
             u, rho, _ = self._kinematic_command(self._r_e_prev, alpha, self._roll_rate_prev, rho,
-                                                self._reference_rate_prev)
+                                                None if self._roll is None else self._reference_rate_prev)
             alpha += dt * u[2]
         self.alpha = alpha
 
