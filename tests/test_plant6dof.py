@@ -267,3 +267,23 @@ def test_unphysical_coefficients_are_rejected(change: dict, message: str) -> Non
 def test_unknown_model_is_rejected() -> None:
     with pytest.raises(ValueError, match=r"invalid parameter model = 'full': must be one of \('attitude', '6dof'\)"):
         PlantParams(model="full").validate()
+
+
+def test_shared_parameters_are_the_attitude_fields_the_6dof_model_reads() -> None:
+    """``SHARED_PARAMETERS`` (what the runner's model check relies on) is exactly the set of
+    ``PlantParams`` fields that change a 6-DOF step; the others but ``model`` change nothing."""
+    from dataclasses import fields, replace
+
+    from auvtf.plant6dof import SHARED_PARAMETERS, stepper
+    six, base = SixDofParams(), PlantParams(model="6dof")
+    tau = ((2.0, -1.0), (0.3, 0.2, -0.1))
+    reference = stepper(base, six)(Y0, 0.1, *tau)
+    changed = set()
+    for f in fields(PlantParams):
+        if f.name == "model":
+            continue
+        value = getattr(base, f.name)
+        other = ("free" if value == "locked" else "locked") if isinstance(value, str) else 1.37 * value
+        if stepper(replace(base, **{f.name: other}), six)(Y0, 0.1, *tau) != reference:
+            changed.add(f.name)
+    assert changed == set(SHARED_PARAMETERS)

@@ -28,6 +28,10 @@ from .so3 import Mat3, Vec3
 #: Acceleration of gravity (m/s2): W = m g.
 GRAVITY = 9.81
 NEGATIVE = Bounds(high=0.0)
+#: The fields of ``PlantParams`` that the 6-DOF model reads too, with the same meaning
+#: (``SixDofParams``); of the others, ``model`` chooses the model and the rest are the attitude
+#: model's alone (docs/plant6dof.md, "Coefficients").
+SHARED_PARAMETERS = ("u0", "K_pp", "M_qq", "N_rr", "M_uq", "N_ur")
 
 
 @dataclass(frozen=True)
