@@ -120,6 +120,16 @@ def _error(text: str) -> str:
     (MINIMAL + "[plant]\nu_0 = 1.0\n", ["[plant]", "unknown parameter 'u_0'", "did you mean 'u0'"]),
     (MINIMAL + "[plant]\nu0 = 'fast'\n", ["[plant]", "parameter 'u0'", "expected a number", "got string 'fast'"]),
     (MINIMAL + "[plant]\nJx = -1.0\n", ["[plant]", "invalid parameter Jx"]),
+    (MINIMAL + "[plant]\nz_g = 0.03\n",
+     ["[plant]", "parameter 'z_g' belongs to the 6dof plant model, but model = 'attitude'"]),
+    (MINIMAL + "[plant]\nmodel = \"6dof\"\nzgW = 3.0\n",
+     ["[plant]", "parameter 'zgW' belongs to the attitude plant model, but model = '6dof'"]),
+    (MINIMAL + "[plant]\nmodel = \"6dof\"\nroll_mode = \"locked\"\n",
+     ["[plant]", "parameter 'roll_mode' = 'locked' belongs to the attitude plant model", "always free"]),
+    (MINIMAL + "[plant]\nmodel = \"6dof\"\nm = -30.0\n", ["[plant]", "invalid parameter m = -30.0"]),
+    (MINIMAL + "[plant]\nmodel = \"6dof\"\nz_g = 1\n", ["[plant]", "(u, w, q)", "is not positive definite"]),
+    (MINIMAL + "[plant]\nmodel = \"6dof\"\nz_gg = 1.0\n",
+     ["[plant]", "unknown parameter 'z_gg' for the plant (PlantParams, SixDofParams) (did you mean 'z_g'?)"]),
     (MINIMAL + "[controller]\nepsilon = 0.1\n", ["[controller]", "unknown parameter 'epsilon'"]),
     (MINIMAL + "[controller.proposed]\nfls_seed = 1.5\n",
      ["[controller.proposed]", "parameter 'fls_seed'", "expected an integer", "got float 1.5"]),
@@ -134,6 +144,16 @@ def test_bad_input_names_the_problem(text, expected):
     msg = _error(text)
     for part in expected:
         assert part in msg, msg
+
+
+def test_plant_table_takes_the_6dof_coefficients_with_model_6dof():
+    spec = S.loads(MINIMAL + "[plant]\nmodel = \"6dof\"\nroll_mode = \"free\"\nz_g = 0.03\nY_vv = -100\nu0 = 1.2\n")
+    assert spec.plant_overrides() == {"model": "6dof", "roll_mode": "free", "z_g": 0.03, "Y_vv": -100.0, "u0": 1.2}
+    assert type(spec.plant_overrides()["Y_vv"]) is float
+    attitude, six = P.check_plant(spec.plant_overrides())
+    assert (attitude.model, attitude.u0, six.z_g, six.Y_vv) == ("6dof", 1.2, 0.03, -100.0)
+    assert {P.plant_model_of(n) for n in ("z_g", "speed_gain", "Jx", "roll_mode", "u0", "M_qq", "model")} == {
+        "6dof", "attitude", None}
 
 
 def test_controller_table_key_checked_for_the_chosen_controller():
@@ -162,6 +182,8 @@ def test_parse_assignment():
     assert P.parse_assignment("fls_seed=3", "proposed") == ("controller", "fls_seed", 3)
     assert P.parse_assignment("roll_mode=free", "proposed") == ("plant", "roll_mode", "free")
     assert P.parse_assignment("k3 = 40", "proposed") == ("controller", "k3", 40.0)
+    assert P.parse_assignment("plant.z_g=0.03", "proposed") == ("plant", "z_g", 0.03)
+    assert P.parse_assignment("Y_vv=-100", "proposed") == ("plant", "Y_vv", -100.0)
     for text, part in [("eps", "expected NAME=VALUE"), ("=1", "missing parameter name"),
                        ("nope=1", "unknown parameter 'nope'"), ("plant.eps=1", "unknown parameter 'eps'"),
                        ("robot.eps=1", "unknown target 'robot'"), ("fls_seed=1.5", "expected an integer"),

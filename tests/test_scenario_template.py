@@ -22,10 +22,12 @@ from pathlib import Path
 import pytest
 
 from auvtf.plant import PlantParams
+from auvtf.plant6dof import SHARED_PARAMETERS, SixDofParams
 from auvtf.registry import CONTROLLERS
 from auvtf.scenario import paper_scenario
 from build_fmu import build_all
 from runner.cosim import faults as F
+from runner.cosim import params as P
 from runner.cosim import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,13 +45,26 @@ def test_template_loads_as_scenario_1():
     assert set(spec.controller_by_name) == set(CONTROLLERS)
 
 
-def test_template_with_every_parameter_uncommented_still_loads():
+def _uncommented(text: str) -> str:
+    return re.sub(r"^# ([A-Za-z_][A-Za-z0-9_]* = )", r"\1", text, flags=re.M)
+
+
+@pytest.mark.parametrize("model", ["attitude", "6dof"])
+def test_template_with_every_parameter_uncommented_still_loads(model):
+    """Every parameter uncommented but the other plant model's (setting one is an error)."""
     text = scenarios.template()
     head, plant, rest = text.partition("[plant]")
     tables, _, _ = rest.partition("# [[fault]]")
-    uncommented = head + plant + re.sub(r"^# ([A-Za-z_][A-Za-z0-9_]* = )", r"\1", tables, flags=re.M)
+    plant_table, controller, controllers = tables.partition("\n[controller]")
+    both, attitude_marker, models = plant_table.partition("# -- the attitude model only")
+    attitude, six_marker, six = models.partition("# -- the 6-DOF model only")
+    own = attitude_marker + attitude if model == "attitude" else six_marker + six
+    both = _uncommented(both).replace('model = "attitude"', f'model = "{model}"')
+    uncommented = head + plant + both + _uncommented(own) + controller + _uncommented(controllers)
     spec = scenarios.loads(uncommented, "uncommented.toml")
-    assert set(spec.plant) == {f.name for f in dataclasses.fields(PlantParams)}
+    shared = {n for n in P.field_types(PlantParams) if P.plant_model_of(n) is None}
+    assert set(spec.plant) == {n for n in P.field_types(P.PLANT) if P.plant_model_of(n) in (None, model)}
+    assert shared == set(SHARED_PARAMETERS) | {"model"} and spec.plant["model"] == model
     for name, cspec in CONTROLLERS.items():
         merged = spec.controller_overrides(name)
         assert set(merged) == {f.name for f in dataclasses.fields(cspec.params)}, name
@@ -61,7 +76,7 @@ def test_template_mentions_every_key_the_loader_accepts():
     keys = _keys_set(text)
     accepted = set(scenarios._TOP_KEYS) - {"setpoint", "disturbance", "plant", "controller", "fault"}
     accepted |= set(scenarios._SETPOINT_KEYS) | set(scenarios._DISTURBANCE_KEYS)
-    accepted |= {f.name for f in dataclasses.fields(PlantParams)}
+    accepted |= {f.name for f in dataclasses.fields(PlantParams)} | {f.name for f in dataclasses.fields(SixDofParams)}
     accepted |= {f.name for spec in CONTROLLERS.values() for f in dataclasses.fields(spec.params)}
     fault_keys = set(F._COMMON_KEYS) | {k for ks in F._KEYS.values() for k in ks}
     assert set(F.KEY_DOCS) == fault_keys

@@ -69,7 +69,6 @@ from auvtf import controller as controller_model
 from auvtf import plant as plant_model
 from auvtf.closed_loop import (ALGORITHMS, RUNNER_SIGNALS, column_names, coupling_parameters, jacobi_time,
                                step_nanoseconds)
-from auvtf.plant import PlantParams
 from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 
@@ -308,6 +307,18 @@ class FmuInstance:
                                instance=self.name, function=function, time=t, status=label,
                                log_line=self.sink.last_line(self.name))
 
+    def check_initialized(self, since: int) -> None:
+        """SimulationError if the instance logged an error since log record ``since`` while
+        initializing: an FMU may refuse a parameter by logging it at fmi2ExitInitializationMode and
+        returning OK (this project's glue does: ``auvtf_fmi.base``, the failure then sticks to every
+        doStep), and the run would otherwise fail later, at another instance's first step."""
+        key = self.name.encode()
+        for i, status, _, message in self.sink.raw[since:]:
+            if i == key and status >= _ERROR:
+                line = " ".join(self.sink._text(message).split())
+                raise SimulationError(f"{self.name}: initialization failed: {line}", instance=self.name,
+                                      function="fmi2ExitInitializationMode", log_line=line)
+
     def call(self, function: str, *args: Any) -> None:
         """A cold-path FMI call through fmpy's function wrapper, status checked."""
         assert self.fmu is not None
@@ -468,7 +479,7 @@ def _check_request(scenario: Scenario, controller: str, controller_params: Optio
         except ValueError as exc:
             raise UsageError(f"{algorithm}: {exc}") from None
     spec = controller_spec(P.check_controller(controller))
-    pover = check_overrides("plant", PlantParams, plant_params or {})
+    pover = check_overrides("plant", P.PLANT, plant_params or {})
     cover = check_overrides("controller", spec.params, controller_params or {})
     return spec, pover, cover
 
@@ -544,9 +555,11 @@ def _initialize(plant: FmuInstance, ctrl: FmuInstance, scenario: Scenario, algor
                               if k in declared}, **cover))
     for inst in (plant, ctrl):
         inst.call("fmi2SetupExperiment", 0, 0.0, scenario.time(0), 0, 0.0)
+        logged = len(inst.sink.raw)
         inst.call("fmi2EnterInitializationMode")
         inst.call("fmi2ExitInitializationMode")
         inst.initialized = True
+        inst.check_initialized(logged)
     return {"plant": plant.read_parameters(), "controller": ctrl.read_parameters()}
 
 

@@ -4,8 +4,10 @@ A SCENARIO argument is either the name of a bundled scenario (``runner/cosim/sce
 ``scenario1``, ``scenario2``, the paper's Sec. 4 experiments) or the path of a ``.toml`` file.
 
 The keys are declared here (``TOP_KEYS``, ``TABLE_KEYS``, ``SETPOINT_KEYS``, ``DISTURBANCE_KEYS``:
-kind, unit, default or required, meaning; the ``[plant]`` and ``[controller]`` tables take the
-parameters of ``auvtf.plant.PlantParams`` and of each controller, ``[[fault]]`` the keys of
+kind, unit, default or required, meaning; the ``[plant]`` table takes the parameters of
+``auvtf.plant.PlantParams`` and, with ``model = "6dof"``, of ``auvtf.plant6dof.SixDofParams``
+(a parameter of the model not chosen is an error: ``runner.cosim.params.check_plant``), the
+``[controller]`` table those of each controller, ``[[fault]]`` the keys of
 ``runner.cosim.faults``), and the parser reads the file by these declarations. ``template()``
 writes them out as a commented scenario file with every key, its default and its unit
 (``python -m runner info --scenario-template``), which loads as Scenario 1 with a name of its
@@ -42,6 +44,7 @@ from pathlib import Path
 from typing import Any, Dict, List, Mapping, Tuple
 
 from auvtf.plant import PlantParams
+from auvtf.plant6dof import SixDofParams
 from auvtf.registry import CONTROLLERS, controller_spec
 from auvtf.scenario import Scenario, SetpointSegment, SinusoidalDisturbance
 
@@ -79,7 +82,7 @@ TOP_KEYS: Tuple[Key, ...] = (
 TABLE_KEYS: Tuple[Key, ...] = (
     Key("setpoint", "array of tables", "", "one or more [[setpoint]], 'until' increasing; the last holds after it"),
     Key("disturbance", "table", "", "tau_d(t) = sin_amp sin(w t) + cos_amp cos(w t), per axis (roll, pitch, yaw)"),
-    Key("plant", "table", "", "PlantParams overrides", {}),
+    Key("plant", "table", "", "plant parameter overrides: PlantParams, and SixDofParams with model = \"6dof\"", {}),
     Key("controller", "table", "", "overrides for whichever controller runs; [controller.<name>] for one "
                                    "controller only (wins over [controller])", {}),
     Key("fault", "array of tables", "", "faults the runner injects between the FMUs (runner/cosim/faults.py)", ()),
@@ -248,8 +251,8 @@ class _Parser:
         if abs(scenario.steps * step - stop_time) > 1e-9 * stop_time:
             raise self.error(top, f"stop_time = {stop_time!r} is not a whole number of steps "
                                   f"of {step!r} s")
-        plant = self.overrides(self.value(doc, tables["plant"], top), PlantParams, "[plant]")
-        P.validate(PlantParams, plant, f"{self.source}: [plant]: ")
+        plant = self.overrides(self.value(doc, tables["plant"], top), P.PLANT, "[plant]")
+        P.validate(P.PLANT, plant, f"{self.source}: [plant]: ")
         generic, by_name = self.controller(self.value(doc, tables["controller"], top))
         faults = F.parse(doc["fault"], self.source, scenario) if "fault" in doc else ()
         return ScenarioSpec(scenario, self.source, plant, generic, by_name, faults)
@@ -352,6 +355,19 @@ def _fault_lines() -> List[str]:
     return out
 
 
+def _plant_lines() -> List[str]:
+    """The ``[plant]`` parameters in three groups: those of both models (``model`` among them),
+    the attitude model's and the 6-DOF model's (setting one of the model not chosen is an error)."""
+    others = {model: tuple(n for n in P.field_types(PlantParams) if P.plant_model_of(n) != model)
+              for model in ("attitude", None)}
+    return (["# -- both models:"] + _parameter_lines(PlantParams, skip=others[None])
+            + ["# -- the attitude model only (model = \"attitude\", the default):"]
+            + _parameter_lines(PlantParams, skip=others["attitude"])
+            + ["# -- the 6-DOF model only (model = \"6dof\"; docs/plant6dof.md; its mass matrix "
+               "must be positive definite):"]
+            + _parameter_lines(SixDofParams))
+
+
 def template() -> str:
     """A commented scenario file with every key, its default and unit (module docstring): the
     required keys hold Scenario 1's values, the optional ones their defaults, the parameter
@@ -375,7 +391,7 @@ def template() -> str:
                                            "sin_amp": list(dist.sin_amp), "cos_amp": list(dist.cos_amp)},
                         commented=("omega",))
     lines += ["", _line("[plant]", tables["plant"].description + " (range: what each admits)")]
-    lines += _parameter_lines(PlantParams)
+    lines += _plant_lines()
     lines += ["", _line("[controller]", tables["controller"].description + "; the parameters all three have, "
                         "at their shared default (a controller's own default is in its table)")]
     lines += _parameter_lines(SharedControllerParams)

@@ -63,7 +63,6 @@ from auvtf import controller as controller_model
 from auvtf import plant as plant_model
 from auvtf.closed_loop import coupling_parameters
 from auvtf.closed_loop import step_nanoseconds as core_step_nanoseconds
-from auvtf.plant import PlantParams
 from auvtf.registry import controller_spec
 from auvtf.scenario import Scenario
 from auvtf.scenario import setpoints_text as schedule_text
@@ -226,7 +225,7 @@ def prepare(scenario: Scenario, controller: str, controller_params: Optional[Map
     """
     spec = controller_spec(P.check_controller(controller))
     step_ns = step_nanoseconds(scenario.step)
-    pover = check_overrides(PLANT, PlantParams, plant_params or {})
+    pover = check_overrides(PLANT, P.PLANT, plant_params or {})
     cover = check_overrides(CONTROLLER, spec.params, controller_params or {})
     models = {PLANT: PLANT_MODEL, CONTROLLER: spec.fmu_name, SATURATION: SATURATION_MODEL,
               SIGNALS: SIGNALS_MODEL}
