@@ -20,6 +20,7 @@ from runner.campaign import plan as PL
 from runner.campaign import spec as S
 from runner.campaign.toml_text import toml_text
 from runner.common.errors import UsageError
+from runner.cosim import params as P
 from runner.cosim import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,6 +84,9 @@ def test_a_bad_campaign_file_is_one_line_and_exit_2(tmp_path, edit, expected):
     (("stop_time = 100.0", "stop_time = 100.05"), "is not a whole number of steps"),
     (("[pass]", "[grid.controller]\nk1 = [0.5]\n[pass]"), "'k1' is not a parameter of the comparison1 controller"),
     (("[pass]", "[grid.disturbance]\nscale = [1.0]\n[pass]"), "'disturbance.scale' is in [grid] too"),
+    (("[pass]", "[grid.plant]\nz_g = [1.1]\n[pass]"),
+     "[grid.plant]: parameter 'plant.z_g' belongs to the 6dof plant model, but the base scenario's model = 'attitude'"),
+    (('"*" =', 'z_gg ='), "unknown parameter 'plant.z_gg': not a numeric plant parameter (did you mean 'z_g'?)"),
 ])
 def test_every_mistake_names_the_table_and_the_key(edit, expected):
     with pytest.raises(UsageError) as err:
@@ -153,6 +157,24 @@ def test_the_parameters_are_applied_as_documented():
     assert abs(math.degrees(so3.angle_of(r0)) - run.params["initial.attitude_deg"]) < 1e-9
     noise = [f for f in spec.faults if f.kind == "sensor_noise"]
     assert len(noise) == 1 and noise[0].seed == run.seed and noise[0].omega_std == math.radians(0.05)
+
+
+def test_6dof_coefficients_are_factors_on_the_6dof_plant():
+    """On a 6-DOF base scenario, plant.NAME takes SixDofParams' coefficients (a factor on the
+    base value), plant.* draws the 6-DOF coefficients, and an attitude-only one is refused."""
+    from auvtf.plant6dof import SixDofParams
+    six = BASE.replace('scenario = "scenario1"', 'scenario = "scenario1_6dof"')
+    c = S.loads(six + "\n[grid.plant]\nspeed_gain = [1.5]\n", "c.toml")
+    assert {n for n, _ in c.draws if n.startswith("plant.")} == {f"plant.{n}" for n in S.PLANT_COEFFICIENTS_6DOF}
+    assert "plant.z_g" in dict(c.draws) and "plant.Jx" not in dict(c.draws)
+    run = PL.plan(c, FMUS)[0]
+    plant = run.spec.plant_overrides()
+    assert plant["model"] == "6dof" and plant["speed_gain"] == SixDofParams().speed_gain * 1.5
+    for name in ("m", "z_g", "Y_vv", "M_qq"):
+        assert plant[name] == getattr(P.PLANT(), name) * run.params[f"plant.{name}"], name
+    with pytest.raises(UsageError, match="parameter 'plant.Jx' belongs to the attitude plant model, but the "
+                                         "base scenario's model = '6dof'"):
+        S.loads(six + "\n[grid.plant]\nJx = [1.5]\n", "c.toml")
 
 
 def test_the_replay_file_is_the_run_bit_for_bit():

@@ -25,9 +25,9 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple
 import numpy as np
 
 from auvtf import so3
-from auvtf.plant import PlantParams
 
 from ..common.errors import UsageError
+from ..cosim import params as P
 from ..cosim import scenarios
 from ..cosim.scenarios import ScenarioSpec
 from .spec import Campaign
@@ -101,7 +101,7 @@ def _initial(doc: Dict[str, Any], values: Mapping[str, Any]) -> None:
 
 def _plant(doc: Dict[str, Any], values: Mapping[str, Any]) -> None:
     plant = doc.setdefault("plant", {})
-    defaults = PlantParams()
+    defaults = P.PLANT()
     for name, factor in values.items():
         if name.startswith("plant."):
             key = name.split(".", 1)[1]

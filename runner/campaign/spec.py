@@ -28,8 +28,10 @@ Parameters (``GROUP.NAME``; ``runner.campaign.plan`` applies them to the scenari
   its angle ``initial.attitude_deg``), ``initial.phi0_deg`` ... ``initial.omega_z0_deg_s``
   (absolute values of the scenario keys of the same name);
 - ``setpoint.theta_d_deg``, ``setpoint.psi_d_deg`` (absolute, in every ``[[setpoint]]``);
-- ``plant.NAME`` (a **factor** on the base value of a numeric plant parameter; ``plant.*`` in a
-  draw: every coefficient of ``PLANT_COEFFICIENTS`` drawn independently from it);
+- ``plant.NAME`` (a **factor** on the base value of a numeric plant parameter of the base
+  scenario's plant model, ``runner.cosim.params.check_plant``; ``plant.*`` in a draw: every
+  coefficient of ``PLANT_COEFFICIENTS``, or of ``PLANT_COEFFICIENTS_6DOF`` on the 6-DOF plant,
+  drawn independently from it);
 - ``controller.NAME`` (an absolute value; a parameter of every controller of the campaign);
 - ``noise.attitude_std_deg``, ``noise.omega_std_deg_s`` (a sensor-noise fault over the whole
   run, seeded with the run's seed);
@@ -51,6 +53,7 @@ from typing import Any, Dict, List, Mapping, Optional, Tuple
 
 from auvtf.closed_loop import ALGORITHMS
 from auvtf.plant import PlantParams
+from auvtf.plant6dof import SixDofParams
 from auvtf.registry import CONTROLLERS, controller_spec
 
 from ..common.errors import UsageError
@@ -74,6 +77,11 @@ FIXED_NAMES: Dict[str, Tuple[str, ...]] = {
 }
 #: The plant's physical coefficients (``plant.*``): inertias, restoring moment, damping, coupling.
 PLANT_COEFFICIENTS = ("Jx", "Jy", "Jz", "zgW", "K_pp", "M_qq", "N_rr", "M_uq", "N_ur", "rigid_coriolis", "M_rp")
+#: ``plant.*`` on the 6-DOF plant (base scenario with model = "6dof"): the shared rate drags and
+#: SixDofParams' vehicle coefficients (not buoyancy_excess, 0 by default, nor the numerical
+#: sub-step and the speed loop's gain).
+PLANT_COEFFICIENTS_6DOF = ("K_pp", "M_qq", "N_rr", "M_uq", "N_ur") + tuple(
+    n for n in P.field_types(SixDofParams) if n not in ("buoyancy_excess", "max_internal_step_6dof", "speed_gain"))
 #: Numeric keys of a campaign [[fault]] that ``fault.N.KEY`` may set.
 FAULT_NUMBERS = ("start", "duration", "value", "rate", "limit")
 #: Metrics a bound of "acceptance" (2 abs(eps) + 0.15 rad) may be given for.
@@ -151,6 +159,7 @@ class _Parser:
     def __init__(self, source: str, directory: Path) -> None:
         self.source = source
         self.directory = directory
+        self.plant_model = PlantParams().model        # the base scenario's (base_scenario)
 
     def error(self, table: str, message: str) -> UsageError:
         return UsageError(f"{self.source}: {table}: {message}")
@@ -236,7 +245,7 @@ class _Parser:
             if not path.is_file():
                 raise self.error("[top level]", f"key 'scenario': no bundled scenario or file {argument!r} "
                                                 f"(bundled: {', '.join(scenarios.bundled_names())})")
-        scenarios.load(str(path))                  # its own errors name the scenario file
+        self.plant_model = scenarios.load(str(path)).plant.get("model", PlantParams().model)  # errors name the file
         return path, tomllib.loads(path.read_text(encoding="utf-8"))
 
     def stop_time(self, doc: Mapping[str, Any]) -> Optional[float]:
@@ -264,10 +273,14 @@ class _Parser:
                 raise self.error(where, f"unknown parameter {name!r}{P.suggest(rest, FIXED_NAMES[group])} "
                                         f"({group}: {', '.join(FIXED_NAMES[group])})")
         elif group == "plant":
-            numeric = [f for f, t in P.field_types(PlantParams).items() if t is float]
+            numeric = [f for f, t in P.field_types(P.PLANT).items() if t is float]
             if rest != "*" and rest not in numeric:
                 raise self.error(where, f"unknown parameter {name!r}: not a numeric plant parameter"
                                         f"{P.suggest(rest, numeric)}")
+            owner = P.plant_model_of(rest) if rest != "*" else None
+            if owner not in (None, self.plant_model):
+                raise self.error(where, f"parameter {name!r} belongs to the {owner} plant model, but the base "
+                                        f"scenario's model = {self.plant_model!r}")
         elif group == "controller":
             for c in controllers:
                 if rest not in P.field_types(controller_spec(c).params):
@@ -328,7 +341,7 @@ class _Parser:
             found[name] = dist
         if "plant.*" in found:
             star = found.pop("plant.*")
-            for coefficient in PLANT_COEFFICIENTS:
+            for coefficient in PLANT_COEFFICIENTS_6DOF if self.plant_model == "6dof" else PLANT_COEFFICIENTS:
                 found.setdefault(f"plant.{coefficient}", star)
         return tuple(sorted(found.items()))
 
