@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Tuple
 
 import numpy as np
 import pytest
@@ -462,3 +463,71 @@ def test_info_lists_scenarios_controllers_and_fmus(tmp_path, standin_fmus):
     for part in ("scenario1", "scenario2", "hold a vertical dive", "proposed",
                  "TransverseFuzzyController.fmu", "AuvPlant.fmu  guid", "tau_y_cmd", "output", "N.m"):
         assert part in out, part
+
+
+# --------------------------------------------------------------------------- 6-DOF plant parameters
+
+#: The project's FMUs (``tests/conftest.py`` brings them up to date at the session's start).
+PROJECT_FMUS = ROOT / "build" / "fmu"
+
+
+def _six_dof_run(tmp_path: Path, out: str, *sets: str) -> Tuple[dict, np.ndarray]:
+    args = [a for s in sets for a in ("--set", s)]
+    proc = runner("run", "scenario1_6dof", "--stop-time", "5", "--no-build", "--fmu-dir", str(PROJECT_FMUS),
+                  "--out", out, *args, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((tmp_path / out / "scenario1_6dof" / "proposed.json").read_text())
+    columns = results.read_csv(tmp_path / out / "scenario1_6dof" / "proposed.csv")
+    return meta, np.column_stack([columns[k] for k in ("plant.x", "plant.y", "plant.z", "plant.R31")])
+
+
+def test_set_a_6dof_coefficient_changes_the_run(tmp_path):
+    base, rows = _six_dof_run(tmp_path, "base")
+    meta, changed = _six_dof_run(tmp_path, "zg", "plant.z_g=0.03", "plant.Y_vv=-100")
+    assert base["parameters"]["plant"]["z_g"] == 0.0196 and base["parameters"]["plant"]["model"] == "6dof"
+    assert meta["overrides"]["plant"] == {"model": "6dof", "roll_mode": "free", "z_g": 0.03, "Y_vv": -100.0}
+    assert meta["parameters"]["plant"]["z_g"] == 0.03 and meta["parameters"]["plant"]["Y_vv"] == -100.0
+    assert rows.shape == changed.shape and not np.array_equal(rows, changed)
+
+
+def test_a_plant_table_with_a_6dof_coefficient_runs(tmp_path):
+    text = SHORT + '\n[plant]\nmodel = "6dof"\nz_g = 0.03\n'
+    (tmp_path / "s6.toml").write_text(text)
+    proc = runner("run", "s6.toml", "--no-build", "--fmu-dir", str(PROJECT_FMUS), "--out", "res", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    meta = json.loads((tmp_path / "res" / "short" / "proposed.json").read_text())
+    assert meta["parameters"]["plant"]["z_g"] == 0.03 and meta["parameters"]["plant"]["model"] == "6dof"
+
+
+@pytest.mark.parametrize("scenario, assignment, part", [
+    ("scenario1", "plant.z_g=0.03",
+     "plant: parameter 'z_g' belongs to the 6dof plant model, but model = 'attitude' "
+     "(set model = '6dof' to use it, or leave 'z_g' out)"),
+    ("scenario1_6dof", "plant.Jx=0.3", "plant: parameter 'Jx' belongs to the attitude plant model, but model = '6dof'"),
+    ("scenario1_6dof", "plant.roll_mode=locked",
+     "plant: parameter 'roll_mode' = 'locked' belongs to the attitude plant model, but model = '6dof' "
+     "(its roll is always free"),
+    ("scenario1_6dof", "plant.m=-1", "plant: invalid parameter m = -1.0: must be in (0, inf)"),
+    ("scenario1_6dof", "plant.z_g=1", "plant: invalid 6dof coefficients: the mass matrix block of (u, w, q)"),
+    ("scenario1_6dof", "plant.z_gg=1",
+     "unknown parameter 'z_gg' for the plant (PlantParams, SixDofParams) (did you mean 'z_g'?)"),
+])
+def test_bad_6dof_set_is_one_line_exit_2(tmp_path, scenario, assignment, part):
+    proc = runner("run", scenario, "--set", assignment, "--no-build", "--fmu-dir", str(tmp_path), cwd=tmp_path)
+    assert_usage_error(proc, part)
+
+
+def test_a_parameter_the_fmu_refuses_at_initialization_is_one_line_exit_1(tmp_path):
+    """Past the runner's own checks (switched off here), the plant FMU's refusal at
+    initialization is the error, not the controller's first step on the plant's unset outputs."""
+    script = ("import sys\nfrom runner import cli\nfrom runner.cosim import master, params\n"
+              "master.check_overrides = lambda target, ptype, overrides: dict(overrides)\n"
+              "params.check_plant = lambda overrides, where='': None\n"
+              "sys.exit(cli.main(sys.argv[1:]))\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT / "fmu_src"), str(ROOT)]))
+    proc = subprocess.run([sys.executable, "-c", script, "run", "scenario1_6dof", "--set", "plant.m=-1",
+                           "--stop-time", "1", "--no-build", "--fmu-dir", str(PROJECT_FMUS), "--out", "res"],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 1, proc.stderr
+    assert proc.stderr.splitlines() == ["error: plant: initialization failed: invalid parameter m = -1.0: "
+                                        "must be in (0, inf)"], proc.stderr
