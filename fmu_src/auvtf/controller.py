@@ -268,6 +268,7 @@ class SampledAttitudeController(ABC):
             if self._sign_rule:
                 self._choose_eps_sign(theta_d, rotation)
         self.measured_omega = omega
+        measured_rotation = rotation
         predictor = self.predictor
         if predictor is not None:
             rotation, omega = self._predict(predictor, rotation, omega, tau_applied, h,
@@ -277,7 +278,7 @@ class SampledAttitudeController(ABC):
         p, q, r = omega
         r_law, p_law, reference_rate = r_e, p, None
         if self._roll is not None:
-            r_law, p_law, reference_rate = self._steer_roll(r_e, rotation, p, h)
+            r_law, p_law, reference_rate = self._steer_roll(r_e, measured_rotation, self.measured_omega[0], h)
         u, self.rho, self.jac = self._kinematic_command(r_law, self.alpha, p_law, self.rho, reference_rate)
         omega_c = (u[0], u[1])
         self.alpha_dot = u[2]
@@ -304,8 +305,9 @@ class SampledAttitudeController(ABC):
 
     def _steer_roll(self, r_e: Mat3, rotation: Mat3, p: float, h: float) -> Tuple[Mat3, float, Vec3]:
         """The gravity-tilt roll loop (``auvtf.roll``): the error the law steers, the roll rate it
-        sees (none: roll is this loop's) and its reference rate (the tilt's)."""
-        phi_e = twist_angle(r_e)
+        sees (none: roll is this loop's) and its reference rate (the tilt's). The loop acts on the
+        measured rotation and roll rate, not on the delay predictor's (its nominal model locks roll)."""
+        phi_e = twist_angle(so3.matmul_tn(self._r_d, rotation))
         self.roll_state, gamma_dot = self._roll.step(self.roll_state, h, phi_e, p, rotation[2][0])
         return steered_error(r_e, phi_e, self.roll_state[1]), 0.0, (0.0, 0.0, gamma_dot)
 
