@@ -418,3 +418,36 @@ def test_a_decimated_line_draws_samples_of_the_run_and_keeps_its_extremes(tmp_pa
         np.testing.assert_array_equal(cols[name][idx], y)
         assert x[0] == t[0] and x[-1] == t[-1]
         assert y.max() == cols[name].max() and y.min() == cols[name].min()
+
+
+# --------------------------------------------------------------------------- free roll (6-DOF plant)
+
+@pytest.fixture(scope="module")
+def free_roll_runs() -> Dict[str, Dict[str, np.ndarray]]:
+    """30 s of Scenario 1 with roll free (the disturbance's roll moment turns the vehicle)."""
+    return {c: M.load_columns(simulate(short_scenario(1), c, plant_params={"roll_mode": "free"}))
+            for c in ("proposed", "comparison1")}
+
+
+def test_roll_figure_only_with_free_roll(tmp_path: Path, runs, free_roll_runs, drawn) -> None:
+    sc = short_scenario(1)
+    assert not P.has_free_roll(runs[1]) and P.has_free_roll(free_roll_runs)
+    assert "roll" not in P.plot_scenario(runs[1], tmp_path / "locked", sc.name, sc.torque_limit)
+    paths = P.plot_scenario(free_roll_runs, tmp_path / "free", sc.name, sc.torque_limit)
+    assert set(paths) == set(P.FIGURES) | set(P.FREE_ROLL_FIGURES)
+    assert_png(paths["roll"])
+    assert_png(paths["trajectory"])
+    # The roll figure draws phi and omega_x of each run (degrees), against its time.
+    phi_ax, rate_ax = drawn[f"{sc.name}_roll.png"].axes
+    for c, cols in free_roll_runs.items():
+        label = P.style(c)[1]
+        same(labelled(phi_ax)[label], cols["time"], np.degrees(cols["plant.phi"]))
+        same(labelled(rate_ax)[label], cols["time"], np.degrees(cols["plant.omega_x"]))
+    assert P.plot_scenario(runs[1], tmp_path / "forced", sc.name, sc.torque_limit, free_roll=True)["roll"].is_file()
+
+
+def test_report_links_the_roll_figure_with_its_caption(tmp_path: Path, free_roll_runs) -> None:
+    res = R.analyze_scenario(short_scenario(1), free_roll_runs, tmp_path / "figures")
+    text = R.write_report(tmp_path, [res]).read_text()
+    assert f"**{P.FREE_ROLL_FIGURES['roll']}**" in text
+    assert f"(figures/{res.name}_roll.png)" in text

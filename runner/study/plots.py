@@ -366,6 +366,36 @@ def plot_trajectory(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     return save_png(fig, path)
 
 
+def has_free_roll(runs: Runs) -> bool:
+    """Whether any run turns about the body x axis (``plant.omega_x`` not identically 0): the
+    6-DOF plant or ``roll_mode = "free"``; with roll locked (the paper) the rate is exactly 0."""
+    return any("plant.omega_x" in cols and bool(np.any(np.asarray(cols["plant.omega_x"]) != 0.0))
+               for cols in runs.values())
+
+
+def plot_roll(runs: Runs, path: PathLike, scenario: str = "") -> Path:
+    """Roll angle phi and roll rate omega_x of the plant vs time (deg, deg/s), all controllers.
+
+    phi is the plant's ZYX Euler angle: near theta = +-90 deg (Scenario 1's vertical dive) it is
+    not defined by the attitude alone (only phi -+ psi is), so read it with the rate below.
+    """
+    fig = _figure((10.0, 6.5))
+    axes = fig.subplots(2, 1, sharex=True)
+    changes = _setpoint_changes(runs)
+    for ax, column, ylabel in zip(axes, ("plant.phi", "plant.omega_x"),
+                                  (r"roll angle $\phi$ (deg)", r"roll rate $\omega_x$ (deg/s)")):
+        for ctrl, cols in runs.items():
+            _line(ax, cols, np.degrees(np.asarray(cols[column], dtype=np.float64)), ctrl)
+        ax.set_ylabel(ylabel)
+        _mark_changes(ax, changes)
+        _time_axis(ax, next(iter(runs.values())))
+    axes[-1].set_xlabel("time (s)")
+    _figure_legend(fig, axes[0], 3)
+    fig.suptitle(_title(scenario, r"roll: Euler angle $\phi$ and body rate $\omega_x$ of the plant"))
+    fig.tight_layout(rect=LEGEND_RECT)
+    return save_png(fig, path)
+
+
 # --------------------------------------------------------------------------- all figures
 
 #: File stem -> what the figure shows (the paper's figure numbers for scenario 1 / 2).
@@ -381,14 +411,23 @@ FIGURES: Dict[str, str] = {
     "trajectory": "3-D diving trajectory (Fig. 9/16)",
 }
 
+#: The figures drawn only for runs with free roll (``has_free_roll``: the 6-DOF plant), beyond the paper.
+FREE_ROLL_FIGURES: Dict[str, str] = {
+    "roll": "roll angle phi and roll rate omega_x (free roll, beyond the paper)",
+}
+
+#: Every figure's caption, by file stem.
+CAPTIONS: Dict[str, str] = {**FIGURES, **FREE_ROLL_FIGURES}
+
 
 def plot_scenario(runs: Runs, out_dir: PathLike, scenario: str, limit: float,
                   normalized: Optional[Mapping[str, Mapping[str, float]]] = None,
-                  proposed: str = "proposed") -> Dict[str, Path]:
+                  proposed: str = "proposed", free_roll: Optional[bool] = None) -> Dict[str, Path]:
     """Every figure of one scenario into ``out_dir`` as ``<scenario>_<stem>.png``; stem -> path.
 
     ``normalized`` defaults to the normalized ISE/ITSE/CE of ``runs``; the proposed controller's
-    own figures (FLS weights, lambda) are drawn only if ``runs`` has it.
+    own figures (FLS weights, lambda) are drawn only if ``runs`` has it; the roll figure
+    (``FREE_ROLL_FIGURES``) only with ``free_roll`` (default: ``has_free_roll(runs)``).
     """
     out = Path(out_dir)
     if normalized is None:
@@ -410,4 +449,6 @@ def plot_scenario(runs: Runs, out_dir: PathLike, scenario: str, limit: float,
         paths["lambda"] = plot_lambda(runs[proposed], p("lambda"), scenario)
     paths["quaternion"] = plot_quaternion(runs, p("quaternion"), scenario)
     paths["trajectory"] = plot_trajectory(runs, p("trajectory"), scenario)
+    if has_free_roll(runs) if free_roll is None else free_roll:
+        paths["roll"] = plot_roll(runs, p("roll"), scenario)
     return paths

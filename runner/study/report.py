@@ -410,7 +410,7 @@ def _faults_section(faults: Optional[Mapping[str, Any]]) -> List[str]:
 
 
 def _scenario_section(scen: ScenarioResult, base: Path) -> List[str]:
-    from .plots import FIGURES
+    from .plots import CAPTIONS
     out = [f"## {scen.name}", "", f"{scen.description} (stop time {scen.stop_time:g} s, step "
            f"{scen.step:g} s, torque limit +-{scen.torque_limit:g} N m).", ""]
     out += ["### Indicators (raw)", ""]
@@ -429,7 +429,7 @@ def _scenario_section(scen: ScenarioResult, base: Path) -> List[str]:
     if scen.figures:
         out += ["### Figures", ""]
         for stem, path in scen.figures.items():
-            caption = FIGURES.get(stem, stem)
+            caption = CAPTIONS.get(stem, stem)
             out += [f"**{caption}**", "", f"![{scen.name}: {caption}]({_relative(path, base)})", ""]
     return out
 
