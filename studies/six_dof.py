@@ -186,8 +186,9 @@ def markdown(doc: Mapping[str, Any]) -> str:
                      f"{r['wall_time_s']:.2f} |")
     lines += ["", "## Targets", ""]
     for t in doc["targets"]:
+        value = _n(t["value"], 4) if isinstance(t["value"], float) else t["value"]
         lines.append(f"- {t['scenario']}, {t['controller']}, {t['roll_control']}"
-                     f"{', ' + t['window'] if t['window'] else ''}: {t['measure']} = {t['value']} "
+                     f"{', ' + t['window'] if t['window'] else ''}: {t['measure']} = {value} "
                      f"({t['relation']} {t['limit']}): {'met' if t['met'] else '**not met**'}")
     lines += ["", "## Figures (gravity-tilt runs)", ""]
     lines += [f"![{name}]({name})" for name in doc["figures"]]
