@@ -45,7 +45,8 @@ text between
 
 STUDY_BLOCKS = ("results", "coupling", "gains")
 #: The blocks made from the committed files (no study needed).
-COMMITTED_BLOCKS = ("gains", "speed", "instructions", "mutation", "fuzz", "monte_carlo", "campaign_bench")
+COMMITTED_BLOCKS = ("gains", "speed", "instructions", "mutation", "fuzz", "monte_carlo", "campaign_bench",
+                    "six_dof")
 
 
 def _write(tmp_path: Path, doc=DOC) -> Path:
@@ -272,7 +273,7 @@ def _only(names):
 
 
 def test_readme_blocks_agree_with_the_committed_files():
-    """speed, instructions, mutation, fuzz and gains: from the committed files (no study needed)."""
+    """speed, instructions, mutation, fuzz, six_dof, ... and gains: from the committed files (no study needed)."""
     proc = _readme_cmd("--check", *_only(COMMITTED_BLOCKS))
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
@@ -291,6 +292,19 @@ def test_an_edited_readme_copy_fails_the_check_naming_the_block(tmp_path):
     assert proc.returncode == 1
     assert "mutation (benchmarks/results/mutation.json)" in proc.stdout
     assert not any(f"{name} (" in proc.stdout for name in COMMITTED_BLOCKS if name != "mutation")
+
+
+def test_an_edited_six_dof_digit_fails_the_check_naming_that_block(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    begin = text.index("<!-- begin: six_dof -->")
+    row = text.index("| Proposed | `gravity_tilt` |", begin)          # the first measured row
+    digit = next(i for i in range(row, text.index("\n", row)) if text[i].isdigit())
+    copy = tmp_path / "README.md"
+    copy.write_text(text[:digit] + str((int(text[digit]) + 1) % 10) + text[digit + 1:])
+    proc = _readme_cmd("--check", "--readme", str(copy), *_only(COMMITTED_BLOCKS))
+    assert proc.returncode == 1
+    assert "six_dof (studies/results/six_dof.json)" in proc.stdout
+    assert not any(f"{name} (" in proc.stdout for name in COMMITTED_BLOCKS if name != "six_dof")
 
 
 def test_differing_names_only_the_changed_blocks():
@@ -405,3 +419,49 @@ def test_campaign_bench_block_states_each_target_and_the_load():
     assert "| per-task overhead / a bare Scenario 1 run | 6.1 % | <= 5.0 % | **not met** |" in text
     assert "| worker peak memory | 120 MB | <= 300 MB | met |" in text
     assert "Load average before / after: 0.1 0.2 0.3 / 1.0 0.5 0.4" in text
+
+
+# --------------------------------------------------------------------------- the 6-DOF study
+
+def _six_dof_run(scenario, number, controller, law, point, att, final, sat, diverged):
+    window = {"pointing_max": point, "attitude_max": att}
+    return {"scenario": scenario, "number": number, "controller": controller, "roll_control": law,
+            "diverged": diverged, "time_saturated_s": sat, "final": {"attitude_error": final},
+            "from_300s": window if number == 1 else None,
+            "last_20pct": {"pointing_max": 9.0, "attitude_max": 9.0} if number == 1 else window}
+
+
+SIX_DOF = {
+    "commit": "abc1234",
+    "runs": [_six_dof_run("scenario1_6dof", 1, "proposed", "gravity_tilt", 0.0392, 0.1159, 0.0389, 4.5, False),
+             _six_dof_run("scenario1_6dof", 1, "proposed", "paper", 1.119, 1.445, 1.408, 799.94, True),
+             _six_dof_run("scenario2_6dof", 2, "proposed", "gravity_tilt", 0.0289, 0.0926, 0.0394, 7.5, False)],
+    "targets": [{"scenario": "scenario1_6dof", "controller": "proposed", "roll_control": "gravity_tilt",
+                 "window": "from_300s", "measure": "pointing_max", "relation": "<=", "limit": 0.05,
+                 "value": 0.0392, "met": True},
+                {"scenario": "scenario1_6dof", "controller": "proposed", "roll_control": "gravity_tilt",
+                 "window": "from_300s", "measure": "attitude_max", "relation": "<=", "limit": 0.15,
+                 "value": 0.1159, "met": True},
+                {"scenario": "scenario2_6dof", "controller": "proposed", "roll_control": "gravity_tilt",
+                 "window": None, "measure": "diverged", "relation": "is", "limit": False, "value": True,
+                 "met": False}],
+}
+
+
+def test_six_dof_block_has_each_run_and_the_targets():
+    text = readme_bench.six_dof_block(SIX_DOF)
+    rows = [[c.strip() for c in line.strip().strip("|").split("|")] for line in text.splitlines()
+            if line.startswith("| ") and "controller" not in line]
+    # Scenario 1 from 300 s (not the last 20 %), Scenario 2 over the last 20 %; scenario named once.
+    assert rows[0] == ["scenario1_6dof", "Proposed", "`gravity_tilt`", "0.039 / 0.116", "0.039", "4.5", "no"]
+    assert rows[1] == ["", "Proposed", "`paper`", "1.119 / 1.445", "1.408", "799.9", "**yes**"]
+    assert rows[2] == ["scenario2_6dof", "Proposed", "`gravity_tilt`", "0.029 / 0.093", "0.039", "7.5", "no"]
+    assert "commit abc1234" in text
+    assert "scenario1_6dof from 300 s, pointing max 0.039 rad (<= 0.05 rad): met" in text
+    assert "scenario1_6dof from 300 s, attitude max 0.116 rad (<= 0.15 rad): met" in text
+    assert "scenario2_6dof, does not diverge: **not met**" in text
+
+
+def test_six_dof_block_without_runs_is_a_usage_error():
+    with pytest.raises(UsageError, match="six_dof.json: no 'runs'"):
+        readme_bench.six_dof_block({"targets": []})

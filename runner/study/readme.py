@@ -19,7 +19,8 @@ Blocks and sources (``SOURCES``):
 - ``fuzz``: ``benchmarks/results/fuzz.json`` (``python -m runner fuzz --cases 10000 --json ...``).
 - ``monte_carlo``: ``studies/results/monte_carlo.json`` (``python studies/monte_carlo.py`` after
   ``python -m runner campaign monte_carlo``); ``campaign_bench``: ``benchmarks/results/campaign.json``
-  (``python benchmarks/bench_campaign.py``).
+  (``python benchmarks/bench_campaign.py``);
+- ``six_dof``: ``studies/results/six_dof.json`` (``python studies/six_dof.py``).
 """
 
 from __future__ import annotations
@@ -159,6 +160,7 @@ SOURCES: Dict[str, Source] = {
                           "python -m runner campaign monte_carlo, then python studies/monte_carlo.py"),
     "campaign_bench": Source("--campaign-bench", "benchmarks/results/campaign.json",
                              "python benchmarks/bench_campaign.py"),
+    "six_dof": Source("--six-dof", "studies/results/six_dof.json", "python studies/six_dof.py"),
 }
 
 #: block -> (its source, or None for the code; the function that makes it from the source's JSON).
@@ -169,6 +171,7 @@ BLOCKS: Dict[str, Tuple[Optional[str], Callable[..., str]]] = {
     "mutation": ("mutation", readme_bench.mutation_block), "fuzz": ("fuzz", readme_bench.fuzz_block),
     "monte_carlo": ("monte_carlo", readme_bench.monte_carlo_block),
     "campaign_bench": ("campaign_bench", readme_bench.campaign_bench_block),
+    "six_dof": ("six_dof", readme_bench.six_dof_block),
 }
 
 

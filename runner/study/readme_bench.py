@@ -269,3 +269,45 @@ def campaign_bench_block(doc: Mapping[str, Any], source: str = "campaign.json") 
 
 def _loads(x: Any) -> str:
     return "n/a" if x is None else (f"{x:.1f}" if isinstance(x, (int, float)) else " ".join(f"{v:.1f}" for v in x))
+
+
+# --------------------------------------------------------------------------- the 6-DOF plant
+
+#: How studies/six_dof.py's measures read in the targets' sentence.
+_SIX_DOF_MEASURES = {"pointing_max": "pointing max", "attitude_max": "attitude max", "diverged": "diverged"}
+
+
+def _six_dof_target(t: Mapping[str, Any]) -> str:
+    what = _SIX_DOF_MEASURES.get(t["measure"], t["measure"])
+    if t["relation"] == "is":
+        goal = "does not diverge" if t["measure"] == "diverged" and t["limit"] is False else f"{what} is {t['limit']}"
+    else:
+        goal = f"{what} {t['value']:.3f} rad ({t['relation']} {t['limit']:g} rad)"
+    where = " from 300 s" if t.get("window") == "from_300s" else ""
+    return f"{t['scenario']}{where}, {goal}: {'met' if t['met'] else '**not met**'}"
+
+
+def six_dof_block(doc: Mapping[str, Any], source: str = "six_dof.json") -> str:
+    """The 6-DOF study (studies/six_dof.py) per scenario, controller and roll law: the pointing and
+    attitude maxima (Scenario 1 from 300 s, Scenario 2 over the last 20 %), the final error, the
+    time saturated and whether the run diverged; then the targets, met or not."""
+    runs: Sequence[Mapping[str, Any]] = _key(doc, "runs", source)
+    rows, previous = [], None
+    for r in runs:
+        w = r["from_300s"] or r["last_20pct"]
+        cells = [f"{_fixed(w['pointing_max'])} / {_fixed(w['attitude_max'])}", _fixed(r["final"]["attitude_error"]),
+                 _fixed(r["time_saturated_s"], 1), "**yes**" if r["diverged"] else "no"]
+        rows.append([r["scenario"] if r["scenario"] != previous else "", label(r["controller"]),
+                     f"`{r['roll_control']}`"] + cells)
+        previous = r["scenario"]
+    goals = doc.get("targets", [])
+    who = f"{label(goals[0]['controller'])} with `{goals[0]['roll_control']}`" if goals else ""
+    after = [f"`python studies/six_dof.py` (commit {doc.get('commit', 'not recorded')}, through the FMUs, "
+             f"Gauss-Seidel; errors in rad). Targets, {who}: " + "; ".join(_six_dof_target(t) for t in goals) + "."
+             if goals else "`python studies/six_dof.py`: no targets recorded."]
+    return _block(["scenario", "controller", "roll law", "pointing / attitude max (rad; S1 from 300 s, S2 last 20 %)",
+                   "final error (rad)", "saturated (s)", "diverged"], rows, after)
+
+
+def _fixed(x: Optional[float], digits: int = 3) -> str:
+    return "n/a" if x is None else f"{x:.{digits}f}"
