@@ -366,3 +366,13 @@ def test_deterministic_and_pitch_only():
     assert np.all(np.abs(pitch_trajectory(S1_SHORT, PLANT, a.torque)) < math.pi)
     with pytest.raises(ValueError, match="psi_d"):
         actuator_floor(Scenario("yaw", 10.0, (SetpointSegment(10.0, 0.5, 0.3),)))
+
+
+def test_no_floor_for_a_plant_other_than_the_attitude_plant():
+    """The floor is the attitude plant's optimum: a 6-DOF run gets the reason instead of a number
+    computed on the wrong plant."""
+    from runner.study.report import scenario_floor
+    sc = paper_scenario(1)
+    assert scenario_floor(sc, "6dof") == ("no actuator floor: it is computed on the attitude plant (the "
+                                          "paper's), and this scenario runs the 6dof plant")
+    assert not isinstance(scenario_floor(replace(sc, stop_time=20.0), "attitude"), str)

@@ -308,10 +308,12 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
 
     staging = staging or out / f".figures.{os.getpid()}.tmp"
     by_scenario, params, coupled = _columns_by_scenario(scenarios, outcomes)
+    models = {o.scenario: str(o.parameters.get("plant", {}).get("model", "attitude")) for o in outcomes}
     analyzed = {}
     for name, runs in by_scenario.items():
         interrupt.check(_not_analyzed(out))
-        analyzed[name] = report.analyze_scenario(scenarios[name], runs, None, params[name], command_lag=0)
+        analyzed[name] = report.analyze_scenario(scenarios[name], runs, None, params[name], command_lag=0,
+                                                 plant_model=models.get(name, "attitude"))
     for name, runs in coupled.items():
         analyzed[name].coupling = runs
     figures = {name: pool.submit(_plot, (runs, staging, name, scenarios[name].torque_limit,
