@@ -20,6 +20,7 @@ MAX_LINES = 80
 #: "<file>::<qualified name>" -> "<test file>::<bit-identity test against the readable version>"
 KERNELS: Dict[str, str] = {
     "fmu_src/auvtf/plant.py::locked_roll_rk4": "tests/test_plant.py::test_locked_roll_rk4_is_the_general_rk4",
+    "fmu_src/auvtf/plant6dof.py::six_dof_rk4": "tests/test_plant6dof.py::test_written_out_rk4_is_rk4_any",
 }
 
 

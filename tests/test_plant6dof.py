@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from auvtf.plant import PlantParams, rk4_any
-from auvtf.plant6dof import Remus100SixDof, SixDofParams, derivative, rate_function, rk4_steps
+from auvtf.plant6dof import Remus100SixDof, SixDofParams, derivative, rate_function, six_dof_rk4
 from independent.plant6dof_matrix import Coefficients, kinetic_energy, mass, rhs, rotation, trajectory
 
 H = 0.1
@@ -143,9 +143,19 @@ def test_rates_equal_the_matrix_form_at_random_states() -> None:
                                        rtol=1e-11, atol=1e-11)
 
 
-def test_written_out_rk4_is_rk4_any() -> None:
-    """The 13-vector kernel gives the same floats as the generic RK4 of auvtf.plant."""
-    f = rate_function(PlantParams(model="6dof"), SixDofParams())
+#: A coefficient set in which every term of the rates is non-zero (the default REMUS100 is
+#: axisymmetric and neutrally buoyant: K_vw = K_vq = 0 and W - B = 0 there).
+ASYMMETRIC = Coefficients(z_g=0.05, buoyancy_excess=4.0, Z_wdot=-30.0, Y_rdot=3.0, Z_qdot=-0.7, Ixx=0.3,
+                          Izz=2.9, speed_gain=3.0, u0=1.1)
+
+
+@pytest.mark.parametrize("c", [Coefficients(), ASYMMETRIC], ids=["default", "asymmetric"])
+def test_written_out_rk4_is_rk4_any(c: Coefficients) -> None:
+    """The plant's kernel (six_dof_rk4: the rates inlined in the RK4 loop) gives the same floats
+    as the generic RK4 of auvtf.plant over rate_function, and the plant object steps with it."""
+    pk, sk = c.core_kwargs()
+    params, six = PlantParams(**pk), SixDofParams(**sk)
+    f, kernel = rate_function(params, six), six_dof_rk4(params, six)
     rnd = random.Random(3)
     for _ in range(300):
         q = [rnd.uniform(-1, 1) for _ in range(4)]
@@ -153,7 +163,10 @@ def test_written_out_rk4_is_rk4_any() -> None:
         y = tuple(x / n for x in q) + tuple(rnd.uniform(-2, 2) for _ in range(9))
         tau = tuple(rnd.uniform(-15, 15) for _ in range(3))
         h, k = rnd.uniform(1e-3, 0.05), rnd.randint(1, 5)
-        assert rk4_steps(f, y, tau, h, k) == rk4_any(f, y, tau, h, k)
+        assert kernel(y, tau, h, k) == rk4_any(f, y, tau, h, k)
+    plant = Remus100SixDof(params, six, Y0)
+    plant.step(0.1, (2.0, -1.0), (0.3, 0.2, -0.1))
+    assert plant.vector == rk4_any(f, Y0, (0.3, 2.0 + 0.2, -1.0 + -0.1), 0.01, 10)
 
 
 # --------------------------------------------------------------------------- physics

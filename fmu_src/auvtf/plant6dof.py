@@ -11,14 +11,16 @@ drag at u0 plus ``speed_gain (u0 - u)``), so straight flight at u0 is an equilib
 
 Integration: classic RK4 with the quaternion renormalized after every sub-step, the sub-step and
 the communication step as in ``auvtf.plant`` (``SixDofParams.max_internal_step_6dof``, 0.01 s).
-``tests/test_plant6dof.py`` holds it to an independent matrix-form model integrated by DOP853.
+``six_dof_rk4`` is that loop with the rates written inline (the plant's hot path; bit for bit
+``auvtf.plant.rk4_any`` over ``rate_function``). ``tests/test_plant6dof.py`` holds it to an
+independent matrix-form model integrated by DOP853.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence, Tuple
+from typing import Callable, NamedTuple, Sequence, Tuple
 
 from . import so3
 from .plant import PlantParams, contract_values, internal_steps
@@ -126,59 +128,143 @@ def roll_period(six: SixDofParams) -> float:
 RateFunction = Callable[..., Tuple[float, ...]]
 
 
-def rate_function(params: PlantParams, six: SixDofParams) -> RateFunction:
-    """The ODE right-hand side ``f(q0, q1, q2, q3, u, v, w, p, q, r, tau_x, tau_y, tau_z)``:
-    the derivative of the 13-vector, tau the total body torque (control plus disturbance).
+class RateCoefficients(NamedTuple):
+    """The constants of the rate function, merged and inverted once at construction.
 
-    Prestero's equations with every term on the right, then M nu_dot = F solved with the
-    inverted blocks of ``mass_blocks``. The added-mass Coriolis terms that are not part of a
-    combined coefficient are Prestero's expressions of the added masses (X_wq = Z_wdot, ...).
+    Named after the product of velocities they multiply in their row (``x_qq``: q^2 in the X
+    row); ``c..``: terms of one product merged (rigid body with added mass, ...); ``a..`` and
+    ``b..``: the inverted (u, w, q) and (v, p, r) blocks of ``mass_blocks``.
+    """
+
+    mzg: float          # m z_g: rigid-body terms of the offset centre of gravity
+    zgw: float          # z_g W: restoring moment
+    dfw: float          # W - B: net weight
+    # X row; k_u and thrust_c: the speed loop's gain and constant part (-X_uu u0 |u0| + k_u u0)
+    x_uu: float
+    k_u: float
+    thrust_c: float
+    cx_wq: float
+    x_qq: float
+    cx_vr: float
+    x_rr: float
+    # Y row
+    y_vv: float
+    y_rr: float
+    cy_ur: float
+    cy_wp: float
+    y_pq: float
+    y_uv: float
+    # Z row
+    z_ww: float
+    z_qq: float
+    cz_uq: float
+    cz_vp: float
+    z_rp: float
+    z_uw: float
+    # K row (izy = Izz - Iyy)
+    k_pp: float
+    izy: float
+    k_vw: float
+    k_vq: float
+    # M row
+    m_ww: float
+    m_qq: float
+    m_uq: float
+    m_vp: float
+    cm_rp: float
+    m_uw: float
+    # N row
+    n_vv: float
+    n_rr: float
+    n_ur: float
+    n_wp: float
+    cn_pq: float
+    n_uv: float
+    # M^-1, (u, w, q) block: rows u, w, q; columns X, Z, M
+    a00: float
+    a01: float
+    a02: float
+    a10: float
+    a11: float
+    a12: float
+    a20: float
+    a21: float
+    a22: float
+    # M^-1, (v, p, r) block: rows v, p, r; columns Y, K, N
+    b00: float
+    b01: float
+    b02: float
+    b10: float
+    b11: float
+    b12: float
+    b20: float
+    b21: float
+    b22: float
+
+
+def rate_coefficients(params: PlantParams, six: SixDofParams) -> RateCoefficients:
+    """The constants of ``rate_function`` from the parameters (set-up only).
+
+    The added-mass Coriolis terms that are not part of a combined coefficient are Prestero's
+    expressions of the added masses (X_wq = Z_wdot, ...).
     """
     m, mzg = six.m, six.m * six.z_g
-    weight = six.m * GRAVITY
-    zgw, dfw = six.z_g * weight, -six.buoyancy_excess        # moment z_g W; force W - B
     xud, yvd, zwd, kpd, mqd, nrd, yrd, zqd = (six.X_udot, six.Y_vdot, six.Z_wdot, six.K_pdot,
                                               six.M_qdot, six.N_rdot, six.Y_rdot, six.Z_qdot)
-    x_uu, y_vv, z_ww, y_rr, z_qq, m_ww, n_vv = six.X_uu, six.Y_vv, six.Z_ww, six.Y_rr, six.Z_qq, six.M_ww, six.N_vv
-    k_pp, m_qq, n_rr = params.K_pp, params.M_qq, params.N_rr
-    y_uv, z_uw, y_ur, z_uq, m_uw, n_uv = six.Y_uv, six.Z_uw, six.Y_ur, six.Z_uq, six.M_uw, six.N_uv
-    m_uq, n_ur = params.M_uq, params.N_ur
     # Added-mass Coriolis terms (Prestero's expressions; C_A of the added masses).
     x_wq, x_qq, x_vr, x_rr = zwd, zqd, -yvd, -yrd
     y_wp, y_pq, z_vp, z_rp = -zwd, -zqd, yvd, yrd
     m_vp, m_rp, n_wp, n_pq = -yrd, kpd - nrd, zqd, -(kpd - mqd)
-    k_vw, k_vq = zwd - yvd, yrd + zqd                         # 0 for an axisymmetric hull (Prestero's)
-    izy, ixz, iyx = six.Izz - six.Iyy, six.Ixx - six.Izz, six.Iyy - six.Ixx
-    u0, k_u = params.u0, six.speed_gain
-    thrust0 = -x_uu * u0 * abs(u0)
-    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = inverse3(mass_blocks(six)[0])
-    (b00, b01, b02), (b10, b11, b12), (b20, b21, b22) = inverse3(mass_blocks(six)[1])
+    ixz, iyx = six.Ixx - six.Izz, six.Iyy - six.Ixx
+    u0 = params.u0
+    thrust0 = -six.X_uu * u0 * abs(u0)
+    uwq, vpr = mass_blocks(six)
+    return RateCoefficients(
+        mzg=mzg, zgw=six.z_g * m * GRAVITY, dfw=-six.buoyancy_excess,
+        x_uu=six.X_uu, k_u=six.speed_gain, thrust_c=thrust0 + six.speed_gain * u0,
+        cx_wq=x_wq - m, x_qq=x_qq, cx_vr=x_vr + m, x_rr=x_rr,
+        y_vv=six.Y_vv, y_rr=six.Y_rr, cy_ur=six.Y_ur - m, cy_wp=y_wp + m, y_pq=y_pq, y_uv=six.Y_uv,
+        z_ww=six.Z_ww, z_qq=six.Z_qq, cz_uq=six.Z_uq + m, cz_vp=z_vp - m, z_rp=z_rp, z_uw=six.Z_uw,
+        k_pp=params.K_pp, izy=six.Izz - six.Iyy, k_vw=zwd - yvd, k_vq=yrd + zqd,  # K_vw, K_vq: 0 if axisymmetric
+        m_ww=six.M_ww, m_qq=params.M_qq, m_uq=params.M_uq, m_vp=m_vp, cm_rp=m_rp - ixz, m_uw=six.M_uw,
+        n_vv=six.N_vv, n_rr=params.N_rr, n_ur=params.N_ur, n_wp=n_wp, cn_pq=n_pq - iyx, n_uv=six.N_uv,
+        **{f"a{i}{j}": x for i, row in enumerate(inverse3(uwq)) for j, x in enumerate(row)},
+        **{f"b{i}{j}": x for i, row in enumerate(inverse3(vpr)) for j, x in enumerate(row)})
 
-    # Terms that multiply the same product are merged (rigid body with added mass, lift, ...).
-    cx_wq, cx_vr, cy_ur, cy_wp = x_wq - m, x_vr + m, y_ur - m, y_wp + m
-    cz_uq, cz_vp, cm_rp, cn_pq = z_uq + m, z_vp - m, m_rp - ixz, n_pq - iyx
-    thrust_c = thrust0 + k_u * u0
+
+def rate_function(params: PlantParams, six: SixDofParams) -> RateFunction:
+    """The ODE right-hand side ``f(q0, q1, q2, q3, u, v, w, p, q, r, tau_x, tau_y, tau_z)``:
+    the derivative of the 13-vector, tau the total body torque (control plus disturbance).
+
+    Prestero's equations with every term on the right (the constants of ``rate_coefficients``),
+    then M nu_dot = F solved with the inverted blocks of ``mass_blocks``. The readable form of
+    ``six_dof_rk4``'s inlined stages, expression for expression.
+    """
+    (mzg, zgw, dfw, x_uu, k_u, thrust_c, cx_wq, x_qq, cx_vr, x_rr, y_vv, y_rr, cy_ur, cy_wp, y_pq, y_uv,
+     z_ww, z_qq, cz_uq, cz_vp, z_rp, z_uw, k_pp, izy, k_vw, k_vq, m_ww, m_qq, m_uq, m_vp, cm_rp, m_uw,
+     n_vv, n_rr, n_ur, n_wp, cn_pq, n_uv, a00, a01, a02, a10, a11, a12, a20, a21, a22,
+     b00, b01, b02, b10, b11, b12, b20, b21, b22) = rate_coefficients(params, six)
 
     def f(q0: float, q1: float, q2: float, q3: float, u: float, v: float, w: float,
           p: float, q: float, r: float, tx: float, ty: float, tz: float) -> Tuple[float, ...]:
-        gx = 2.0 * (q1 * q3 - q0 * q2)     # g = R^T e3, the third row of R
-        gy = 2.0 * (q2 * q3 + q0 * q1)
-        gz = 1.0 - 2.0 * (q1 * q1 + q2 * q2)
-        wq, vr, pr, ur, wp, pq, qr = w * q, v * r, p * r, u * r, w * p, p * q, q * r
-        uq, vp, av, aw, aq, ar = u * q, v * p, abs(v), abs(w), abs(q), abs(r)
-        fx = ((x_uu * abs(u) - k_u) * u + thrust_c + cx_wq * wq + x_qq * q * q + cx_vr * vr
-              + x_rr * r * r - mzg * pr + dfw * gx)
-        fy = (y_vv * v * av + y_rr * r * ar + cy_ur * ur + cy_wp * wp + y_pq * pq + y_uv * u * v
-              - mzg * qr + dfw * gy)
-        fz = (z_ww * w * aw + z_qq * q * aq + cz_uq * uq + cz_vp * vp + z_rp * pr + z_uw * u * w
-              + mzg * (p * p + q * q) + dfw * gz)
-        fk = (k_pp * p * abs(p) - izy * qr + mzg * (ur - wp) - zgw * gy + tx
-              + k_vw * v * w + k_vq * (v * q - w * r))
-        fm = (m_ww * w * aw + m_qq * q * aq + m_uq * uq + m_vp * vp + cm_rp * pr + m_uw * u * w
-              + mzg * (vr - wq) + zgw * gx + ty)
-        fn = n_vv * v * av + n_rr * r * ar + n_ur * ur + n_wp * wp + cn_pq * pq + n_uv * u * v + tz
-        r11, r12, r13 = 1.0 - 2.0 * (q2 * q2 + q3 * q3), 2.0 * (q1 * q2 - q0 * q3), 2.0 * (q1 * q3 + q0 * q2)
-        r21, r22, r23 = 2.0 * (q1 * q2 + q0 * q3), 1.0 - 2.0 * (q1 * q1 + q3 * q3), 2.0 * (q2 * q3 - q0 * q1)
+        # R from the doubled quaternion products; g = R^T e3 is its third row.
+        x2, y2, z2 = q1 + q1, q2 + q2, q3 + q3
+        xx, yy, zz, xy, xz, yz = q1 * x2, q2 * y2, q3 * z2, q1 * y2, q1 * z2, q2 * z2
+        wx, wy, wz = q0 * x2, q0 * y2, q0 * z2
+        gx, gy, gz = xz - wy, yz + wx, 1.0 - (xx + yy)
+        uq, ur, uv, uw, vp, vr, wp, wq, pq, pr, qr = (u * q, u * r, u * v, u * w, v * p, v * r, w * p, w * q,
+                                                      p * q, p * r, q * r)
+        vav, waw, qaq, rar = v * abs(v), w * abs(w), q * abs(q), r * abs(r)     # v|v|, ...
+        qq = q * q
+        fx = ((x_uu * abs(u) - k_u) * u + thrust_c + cx_wq * wq + x_qq * qq + cx_vr * vr + x_rr * (r * r)
+              - mzg * pr + dfw * gx)
+        fy = y_vv * vav + y_rr * rar + cy_ur * ur + cy_wp * wp + y_pq * pq + y_uv * uv - mzg * qr + dfw * gy
+        fz = (z_ww * waw + z_qq * qaq + cz_uq * uq + cz_vp * vp + z_rp * pr + z_uw * uw + mzg * (p * p + qq)
+              + dfw * gz)
+        fk = (k_pp * p * abs(p) - izy * qr + mzg * (ur - wp) - zgw * gy + tx + k_vw * (v * w)
+              + k_vq * (v * q - w * r))
+        fm = m_ww * waw + m_qq * qaq + m_uq * uq + m_vp * vp + cm_rp * pr + m_uw * uw + mzg * (vr - wq) + zgw * gx + ty
+        fn = n_vv * vav + n_rr * rar + n_ur * ur + n_wp * wp + cn_pq * pq + n_uv * uv + tz
         return (
             0.5 * (-q1 * p - q2 * q - q3 * r),
             0.5 * (q0 * p + q2 * r - q3 * q),
@@ -190,8 +276,8 @@ def rate_function(params: PlantParams, six: SixDofParams) -> RateFunction:
             b10 * fy + b11 * fk + b12 * fn,
             a20 * fx + a21 * fz + a22 * fm,
             b20 * fy + b21 * fk + b22 * fn,
-            r11 * u + r12 * v + r13 * w,           # NED position rate R (u, v, w)
-            r21 * u + r22 * v + r23 * w,
+            (1.0 - (yy + zz)) * u + (xy - wz) * v + (xz + wy) * w,    # NED position rate R (u, v, w)
+            (xy + wz) * u + (1.0 - (xx + zz)) * v + (yz - wx) * w,
             gx * u + gy * v + gz * w,
         )
 
@@ -211,40 +297,102 @@ def initial_vector(params: PlantParams, phi: float = 0.0, theta: float = 0.0, ps
     return tuple(q) + (params.u0, 0.0, 0.0) + tuple(omega) + tuple(position)
 
 
-def rk4_steps(f: RateFunction, y: Sequence[float], tau: Vec3, h: float, n: int) -> Tuple[float, ...]:
-    """``auvtf.plant.rk4_any`` for the 13-vector, written out (the plant's hot loop; a test holds
-    the two to bit equality): n RK4 steps of size h, the quaternion renormalized after each."""
-    tx, ty, tz = tau
-    hh, h6 = 0.5 * h, h / 6.0
-    q0, q1, q2, q3, u, v, w, p, q, r, x, y_, z = y
+Kernel = Callable[[Sequence[float], Vec3, float, int], Tuple[float, ...]]
+
+
+def six_dof_rk4(params: PlantParams, six: SixDofParams) -> Kernel:
+    """``rk4_any(rate_function(params, six), y, tau, h, n)`` written out in one loop: the plant's
+    hot path, ``steps(y, tau, h, n)``.
+
+    The rates are ``rate_function``'s, expression for expression, evaluated inline at each of
+    the four stages (no call and no 13-tuple per stage; the constants are locals). The stages
+    are ``rk4_any``'s: y + h/2 a, y + h/2 b, y + h c, then y + h/6 (a + 2 (b + c) + d) with
+    b + c summed first, the quaternion renormalized after each step.
+    ``tests/test_plant6dof.py::test_written_out_rk4_is_rk4_any`` holds the two to bit equality.
+    """
+    coefficients = rate_coefficients(params, six)
     sqrt = math.sqrt
-    for _ in range(n):
-        a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11, a12 = f(q0, q1, q2, q3, u, v, w, p, q, r, tx, ty, tz)
-        b0, b1, b2, b3, b4, b5, b6, b7, b8, b9, b10, b11, b12 = f(
-            q0 + hh * a0, q1 + hh * a1, q2 + hh * a2, q3 + hh * a3, u + hh * a4, v + hh * a5,
-            w + hh * a6, p + hh * a7, q + hh * a8, r + hh * a9, tx, ty, tz)
-        c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11, c12 = f(
-            q0 + hh * b0, q1 + hh * b1, q2 + hh * b2, q3 + hh * b3, u + hh * b4, v + hh * b5,
-            w + hh * b6, p + hh * b7, q + hh * b8, r + hh * b9, tx, ty, tz)
-        d0, d1, d2, d3, d4, d5, d6, d7, d8, d9, d10, d11, d12 = f(
-            q0 + h * c0, q1 + h * c1, q2 + h * c2, q3 + h * c3, u + h * c4, v + h * c5,
-            w + h * c6, p + h * c7, q + h * c8, r + h * c9, tx, ty, tz)
-        q0 += h6 * (a0 + 2.0 * (b0 + c0) + d0)
-        q1 += h6 * (a1 + 2.0 * (b1 + c1) + d1)
-        q2 += h6 * (a2 + 2.0 * (b2 + c2) + d2)
-        q3 += h6 * (a3 + 2.0 * (b3 + c3) + d3)
-        u += h6 * (a4 + 2.0 * (b4 + c4) + d4)
-        v += h6 * (a5 + 2.0 * (b5 + c5) + d5)
-        w += h6 * (a6 + 2.0 * (b6 + c6) + d6)
-        p += h6 * (a7 + 2.0 * (b7 + c7) + d7)
-        q += h6 * (a8 + 2.0 * (b8 + c8) + d8)
-        r += h6 * (a9 + 2.0 * (b9 + c9) + d9)
-        x += h6 * (a10 + 2.0 * (b10 + c10) + d10)
-        y_ += h6 * (a11 + 2.0 * (b11 + c11) + d11)
-        z += h6 * (a12 + 2.0 * (b12 + c12) + d12)
-        s = 1.0 / sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-        q0, q1, q2, q3 = q0 * s, q1 * s, q2 * s, q3 * s
-    return (q0, q1, q2, q3, u, v, w, p, q, r, x, y_, z)
+
+    def steps(y: Sequence[float], tau: Vec3, h: float, n: int) -> Tuple[float, ...]:
+        (mzg, zgw, dfw, x_uu, k_u, thrust_c, cx_wq, x_qq, cx_vr, x_rr, y_vv, y_rr, cy_ur, cy_wp, y_pq, y_uv,
+         z_ww, z_qq, cz_uq, cz_vp, z_rp, z_uw, k_pp, izy, k_vw, k_vq, m_ww, m_qq, m_uq, m_vp, cm_rp, m_uw,
+         n_vv, n_rr, n_ur, n_wp, cn_pq, n_uv, a00, a01, a02, a10, a11, a12, a20, a21, a22,
+         b00, b01, b02, b10, b11, b12, b20, b21, b22) = coefficients
+        tx, ty, tz = tau
+        hh, h6 = 0.5 * h, h / 6.0
+        q0, q1, q2, q3, u, v, w, p, q, r, x, y_, z = y
+        for _ in range(n):
+            s0, s1, s2, s3, su, sv, sw, sp, sq, sr = q0, q1, q2, q3, u, v, w, p, q, r
+            for stage in (0, 1, 2, 3):
+                # The rates k at the stage point s (rate_function's body).
+                x2, y2, z2 = s1 + s1, s2 + s2, s3 + s3
+                xx, yy, zz, xy, xz, yz = s1 * x2, s2 * y2, s3 * z2, s1 * y2, s1 * z2, s2 * z2
+                wx, wy, wz = s0 * x2, s0 * y2, s0 * z2
+                gx, gy, gz = xz - wy, yz + wx, 1.0 - (xx + yy)
+                uq, ur, uv, uw, vp, vr, wp, wq, pq, pr, qr = (su * sq, su * sr, su * sv, su * sw, sv * sp, sv * sr,
+                                                              sw * sp, sw * sq, sp * sq, sp * sr, sq * sr)
+                vav, waw, qaq, rar = sv * abs(sv), sw * abs(sw), sq * abs(sq), sr * abs(sr)
+                qq = sq * sq
+                fx = ((x_uu * abs(su) - k_u) * su + thrust_c + cx_wq * wq + x_qq * qq + cx_vr * vr + x_rr * (sr * sr)
+                      - mzg * pr + dfw * gx)
+                fy = y_vv * vav + y_rr * rar + cy_ur * ur + cy_wp * wp + y_pq * pq + y_uv * uv - mzg * qr + dfw * gy
+                fz = (z_ww * waw + z_qq * qaq + cz_uq * uq + cz_vp * vp + z_rp * pr + z_uw * uw + mzg * (sp * sp + qq)
+                      + dfw * gz)
+                fk = (k_pp * sp * abs(sp) - izy * qr + mzg * (ur - wp) - zgw * gy + tx + k_vw * (sv * sw)
+                      + k_vq * (sv * sq - sw * sr))
+                fm = (m_ww * waw + m_qq * qaq + m_uq * uq + m_vp * vp + cm_rp * pr + m_uw * uw + mzg * (vr - wq)
+                      + zgw * gx + ty)
+                fn = n_vv * vav + n_rr * rar + n_ur * ur + n_wp * wp + cn_pq * pq + n_uv * uv + tz
+                k0 = 0.5 * (-s1 * sp - s2 * sq - s3 * sr)
+                k1 = 0.5 * (s0 * sp + s2 * sr - s3 * sq)
+                k2 = 0.5 * (s0 * sq - s1 * sr + s3 * sp)
+                k3 = 0.5 * (s0 * sr + s1 * sq - s2 * sp)
+                k4 = a00 * fx + a01 * fz + a02 * fm
+                k5 = b00 * fy + b01 * fk + b02 * fn
+                k6 = a10 * fx + a11 * fz + a12 * fm
+                k7 = b10 * fy + b11 * fk + b12 * fn
+                k8 = a20 * fx + a21 * fz + a22 * fm
+                k9 = b20 * fy + b21 * fk + b22 * fn
+                k10 = (1.0 - (yy + zz)) * su + (xy - wz) * sv + (xz + wy) * sw
+                k11 = (xy + wz) * su + (1.0 - (xx + zz)) * sv + (yz - wx) * sw
+                k12 = gx * su + gy * sv + gz * sw
+                # RK4: keep a, then b + c; the next stage point.
+                if stage == 0:
+                    a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10_, a11_, a12_ = (
+                        k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12)
+                    c = hh
+                elif stage == 1:
+                    e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = (
+                        k0, k1, k2, k3, k4, k5, k6, k7, k8, k9, k10, k11, k12)
+                    c = hh
+                elif stage == 2:
+                    e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12 = (
+                        e0 + k0, e1 + k1, e2 + k2, e3 + k3, e4 + k4, e5 + k5, e6 + k6, e7 + k7, e8 + k8,
+                        e9 + k9, e10 + k10, e11 + k11, e12 + k12)
+                    c = h
+                else:
+                    break
+                s0, s1, s2, s3, su, sv, sw, sp, sq, sr = (q0 + c * k0, q1 + c * k1, q2 + c * k2, q3 + c * k3,
+                                                          u + c * k4, v + c * k5, w + c * k6, p + c * k7,
+                                                          q + c * k8, r + c * k9)
+            q0 += h6 * (a0 + 2.0 * e0 + k0)
+            q1 += h6 * (a1 + 2.0 * e1 + k1)
+            q2 += h6 * (a2 + 2.0 * e2 + k2)
+            q3 += h6 * (a3 + 2.0 * e3 + k3)
+            u += h6 * (a4 + 2.0 * e4 + k4)
+            v += h6 * (a5 + 2.0 * e5 + k5)
+            w += h6 * (a6 + 2.0 * e6 + k6)
+            p += h6 * (a7 + 2.0 * e7 + k7)
+            q += h6 * (a8 + 2.0 * e8 + k8)
+            r += h6 * (a9 + 2.0 * e9 + k9)
+            x += h6 * (a10_ + 2.0 * e10 + k10)
+            y_ += h6 * (a11_ + 2.0 * e11 + k11)
+            z += h6 * (a12_ + 2.0 * e12 + k12)
+            s = 1.0 / sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+            q0, q1, q2, q3 = q0 * s, q1 * s, q2 * s, q3 * s
+        return (q0, q1, q2, q3, u, v, w, p, q, r, x, y_, z)
+
+    return steps
 
 
 Stepper = Callable[[Sequence[float], float, Tuple[float, float], Vec3], Tuple[float, ...]]
@@ -253,14 +401,14 @@ Stepper = Callable[[Sequence[float], float, Tuple[float, float], Vec3], Tuple[fl
 def stepper(params: PlantParams, six: SixDofParams) -> Stepper:
     """The communication step ``step(y, h, tau_control, tau_disturbance)`` of the 13-vector, as
     ``auvtf.plant.stepper``: equal RK4 sub-steps of at most ``max_internal_step``."""
-    rates = rate_function(params, six)
+    rk4 = six_dof_rk4(params, six)
     max_step = six.max_internal_step_6dof
 
     def step(y: Sequence[float], h: float, tau_control: Tuple[float, float],
              tau_disturbance: Vec3) -> Tuple[float, ...]:
         tau = (tau_disturbance[0], tau_control[0] + tau_disturbance[1], tau_control[1] + tau_disturbance[2])
         n = internal_steps(h, max_step)
-        return rk4_steps(rates, y, tau, h / n, n)
+        return rk4(y, tau, h / n, n)
 
     return step
 
