@@ -300,3 +300,54 @@ def test_shared_parameters_are_the_attitude_fields_the_6dof_model_reads() -> Non
         if stepper(replace(base, **{f.name: other}), six)(Y0, 0.1, *tau) != reference:
             changed.add(f.name)
     assert changed == set(SHARED_PARAMETERS)
+
+
+# --------------------------------------------------------------------------- the FMU
+
+def fmu_run(steps: int, params: dict, schedule: Schedule) -> List[Tuple[float, ...]]:
+    """AuvPlant.fmu (build/fmu, brought up to date by conftest) stepped through fmpy: every
+    Real output (FMU_OUTPUTS, in order) after each communication step of H."""
+    from auvtf.plant import FMU_OUTPUTS
+    from build_fmu import DEFAULT_OUT
+    from fmi_host import open_fmu
+    names = [s.name for s in FMU_OUTPUTS]
+    inst = open_fmu(DEFAULT_OUT / "AuvPlant.fmu", "plant6dof")
+    try:
+        inst.init(**params)
+        out = []
+        for k in range(steps):
+            (ty, tz), (dx, dy, dz) = schedule(k)
+            inst.set(tau_y=ty, tau_z=tz, tau_d_x=dx, tau_d_y=dy, tau_d_z=dz)
+            inst.fmu.doStep(k * H, H)
+            out.append(tuple(inst.get(*names)))
+        assert not [m for s, m in inst.messages if s >= 3], inst.log_text()
+        return out
+    finally:
+        inst.close()
+
+
+def core_outputs(steps: int, start: dict, schedule: Schedule, **six: float) -> List[Tuple[float, ...]]:
+    """The same run with the core object in process."""
+    from auvtf.plant6dof import initial_vector
+    params = PlantParams(model="6dof")
+    y0 = initial_vector(params, start["phi0"], start["theta0"], start["psi0"],
+                        (start["omega_x0"], start["omega_y0"], start["omega_z0"]))
+    plant = Remus100SixDof(params, SixDofParams(**six), y0)
+    out = []
+    for k in range(steps):
+        plant.step(H, *schedule(k))
+        out.append(plant.fmu_output_values())
+    return out
+
+
+def test_fmu_is_the_core_bit_for_bit() -> None:
+    """AuvPlant.fmu with model = "6dof", 200 steps of the manoeuvre (pitch and yaw torques and
+    all three disturbance torques non-zero) from a rolled, pitched, rotating start with one
+    coefficient changed: every output equals the core object's, bit for bit. The comparison can
+    fail: with that coefficient changed by 1e-9 on the core side the outputs differ."""
+    start = dict(phi0=0.2, theta0=-0.3, psi0=0.5, omega_x0=0.1, omega_y0=-0.05, omega_z0=0.02)
+    fmu = fmu_run(200, dict(start, model="6dof", M_uw=23.0), manoeuvre)
+    assert fmu == core_outputs(200, start, manoeuvre, M_uw=23.0)
+    assert max(abs(y[13]) for y in fmu) > 0.1 and max(abs(y[-1]) for y in fmu) > 0.01    # roll rate, heave
+    perturbed = core_outputs(200, start, manoeuvre, M_uw=23.0 * (1.0 + 1e-9))
+    assert fmu != perturbed
