@@ -9,7 +9,7 @@
     info [--fmu-dir DIR] [--scenario-template]
     validate RESULT.csv --reference REF.csv [--rtol R] [--atol A]
     readme [--results DIR] [--bench FILE] [--instructions FILE] [--mutation FILE] [--fuzz FILE]
-           [--monte-carlo FILE] [--campaign-bench FILE] [--six-dof FILE]
+           [--monte-carlo FILE] [--campaign-bench FILE] [--six-dof FILE] [--six-dof-speed FILE]
            [--readme FILE] [--block NAME ...] [--check]
     fuzz [--cases N] [--seed S] [--fmu NAME ...] [--jobs J] [--batch B] [--json FILE]
     campaign FILE [--scheduler ADDRESS] [--workers N] [--out DIR]   (runner.campaign)

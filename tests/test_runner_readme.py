@@ -46,7 +46,7 @@ text between
 STUDY_BLOCKS = ("results", "coupling", "gains")
 #: The blocks made from the committed files (no study needed).
 COMMITTED_BLOCKS = ("gains", "speed", "instructions", "mutation", "fuzz", "monte_carlo", "campaign_bench",
-                    "six_dof")
+                    "six_dof", "six_dof_speed")
 
 
 def _write(tmp_path: Path, doc=DOC) -> Path:
@@ -465,3 +465,19 @@ def test_six_dof_block_has_each_run_and_the_targets():
 def test_six_dof_block_without_runs_is_a_usage_error():
     with pytest.raises(UsageError, match="six_dof.json: no 'runs'"):
         readme_bench.six_dof_block({"targets": []})
+
+
+def test_six_dof_speed_block_states_both_times_the_ratio_and_the_verdict():
+    from runner.study.readme_bench import six_dof_speed_block
+    summary = {"attitude_wall_s": 0.6, "6dof_wall_s": 1.35, "ratio_wall": {"of_medians": 2.25, "median_of_pairs": 2.22},
+               "attitude_instructions_per_step": 538603.0, "6dof_instructions_per_step": 1588258.0,
+               "ratio_instructions": 2.9488, "target_ratio": 2.0, "target_met": False, "repeats": 7,
+               "load_average_before": [1.22, 1.39, 1.46], "load_average_after": [1.27, 1.39, 1.46]}
+    text = six_dof_speed_block({"summary": summary})
+    assert "| Scenario 1 through the FMUs, 6-DOF plant | 1.350 s |" in text
+    assert "| 2.25 / 2.22 | <= 2 (**not met**) |" in text
+    assert "539k / 1588k (2.95 x)" in text and "medians of 7 interleaved repeats" in text
+    met = six_dof_speed_block({"summary": {**summary, "target_met": True}})
+    assert "<= 2 (met)" in met
+    with pytest.raises(UsageError, match="bench_6dof.json: no 'summary'"):
+        six_dof_speed_block({})

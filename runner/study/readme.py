@@ -21,6 +21,7 @@ Blocks and sources (``SOURCES``):
   ``python -m runner campaign monte_carlo``); ``campaign_bench``: ``benchmarks/results/campaign.json``
   (``python benchmarks/bench_campaign.py``);
 - ``six_dof``: ``studies/results/six_dof.json`` (``python studies/six_dof.py``).
+- ``six_dof_speed``: ``benchmarks/results/bench_6dof.json`` (``python benchmarks/bench_6dof.py``).
 """
 
 from __future__ import annotations
@@ -161,6 +162,7 @@ SOURCES: Dict[str, Source] = {
     "campaign_bench": Source("--campaign-bench", "benchmarks/results/campaign.json",
                              "python benchmarks/bench_campaign.py"),
     "six_dof": Source("--six-dof", "studies/results/six_dof.json", "python studies/six_dof.py"),
+    "six_dof_speed": Source("--six-dof-speed", "benchmarks/results/bench_6dof.json", "python benchmarks/bench_6dof.py"),
 }
 
 #: block -> (its source, or None for the code; the function that makes it from the source's JSON).
@@ -172,6 +174,7 @@ BLOCKS: Dict[str, Tuple[Optional[str], Callable[..., str]]] = {
     "monte_carlo": ("monte_carlo", readme_bench.monte_carlo_block),
     "campaign_bench": ("campaign_bench", readme_bench.campaign_bench_block),
     "six_dof": ("six_dof", readme_bench.six_dof_block),
+    "six_dof_speed": ("six_dof_speed", readme_bench.six_dof_speed_block),
 }
 
 

@@ -309,5 +309,24 @@ def six_dof_block(doc: Mapping[str, Any], source: str = "six_dof.json") -> str:
                    "final error (rad)", "saturated (s)", "diverged"], rows, after)
 
 
+def six_dof_speed_block(doc: Mapping[str, Any], source: str = "bench_6dof.json") -> str:
+    """The 6-DOF plant's speed (benchmarks/bench_6dof.py): Scenario 1 through the FMUs on both plants,
+    their ratio against the 2x target, and the instruction counts per step (the drift-free measure)."""
+    s: Mapping[str, Any] = _key(doc, "summary", source)
+    ratio = s["ratio_wall"]
+    rows = [["Scenario 1 through the FMUs, attitude plant", f"{s['attitude_wall_s']:.3f} s", ""],
+            ["Scenario 1 through the FMUs, 6-DOF plant", f"{s['6dof_wall_s']:.3f} s", ""],
+            ["ratio (of the medians / median of the pairs)",
+             f"{ratio['of_medians']:.2f} / {ratio['median_of_pairs']:.2f}",
+             f"<= {s['target_ratio']:g} ({'met' if s['target_met'] else '**not met**'})"],
+            ["instructions per communication step, attitude / 6-DOF",
+             f"{s['attitude_instructions_per_step'] / 1e3:.0f}k / {s['6dof_instructions_per_step'] / 1e3:.0f}k "
+             f"({s['ratio_instructions']:.2f} x)", ""]]
+    return _block(["measure", "measured", "target"], rows,
+                  [f"`python benchmarks/bench_6dof.py`, medians of {s.get('repeats', 'n/a')} interleaved repeats, "
+                   f"proposed controller. Load average before / after: {_loads(s.get('load_average_before'))} / "
+                   f"{_loads(s.get('load_average_after'))} (2 CPUs)."])
+
+
 def _fixed(x: Optional[float], digits: int = 3) -> str:
     return "n/a" if x is None else f"{x:.{digits}f}"
