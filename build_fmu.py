@@ -10,6 +10,14 @@ and no ``__pycache__``/editor file can end up in the FMU.  The GUID is uuid5 of 
 archive is repacked with sorted entries and fixed timestamps, so identical sources give a
 byte-identical FMU.  The .fmu is written atomically (temp file + os.replace).
 
+The compiled core (docs/interface.md, "The compiled core"): before the FMUs, the hot modules of
+``auvtf`` (``auvtf.compiled.COMPILED_MODULES``) are compiled by mypyc into
+``build/compiled/<abi>/`` (once per change of the sources, the compiler or mypy: a key over those
+is stored in the directory's stamp) without floating-point contraction or fast-math, and every
+FMU carries them in ``resources/auvtf/_compiled/`` next to the .py files; the digest covers them.
+Without mypyc or a C compiler (or with ``--pure`` / ``AUVTF_CORE=pure``) the FMUs carry the pure
+Python core, and the build says so in one line.
+
 The modelDescription's generationDateAndTime is reproducible too (``generation_date``):
 ``SOURCE_DATE_EPOCH`` if set, else the committer time of the newest commit that changed the
 FMU's sources (its script, the packages, this file), else 1980-01-01 (the archive entries'
@@ -18,6 +26,7 @@ date) outside a git checkout. It is part of the digest, so an FMU is rebuilt whe
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib.util
 import json
 import os
@@ -54,6 +63,32 @@ def _load_files_module() -> Any:
 
 
 _files = _load_files_module()
+
+
+def _load_compiled_module() -> Any:
+    """``auvtf/compiled.py`` by path under a private name (as ``_load_files_module``)."""
+    spec = importlib.util.spec_from_file_location("_auvtf_build_compiled", SRC / "auvtf" / "compiled.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_compiled = _load_compiled_module()
+#: The package whose hot modules are compiled.
+CORE_PACKAGE = SRC / "auvtf"
+COMPILED_ROOT = ROOT / "build" / "compiled"
+#: C flags of the compiled core: no FMA contraction, no fast-math (bit-identical to CPython's
+#: float arithmetic); the prefix map and no debug info make the objects independent of the
+#: staging directory (reproducible).
+CORE_CFLAGS = ("-ffp-contract=off", "-fno-fast-math")
+_COMPILE_CHILD = """
+import json, os, sys
+from setuptools import setup
+from mypyc.build import mypycify
+a = json.loads(sys.argv[1])
+setup(name="auvtf-core", ext_modules=mypycify(a["paths"], opt_level="3", debug_level="0", group_name=a["group"]),
+      script_args=["build_ext", "--inplace"])
+"""
 
 _CHILD = """
 import json, sys
@@ -219,11 +254,116 @@ def _model_guid(fmu: Path) -> str:
         return ET.fromstring(zf.read("modelDescription.xml")).get("guid", "")
 
 
+@dataclass(frozen=True)
+class Core:
+    """The core the FMUs carry: compiled modules (``directory``, with its ``stamp``) or none."""
+
+    directory: Optional[Path] = None
+    stamp: Mapping[str, Any] = field(default_factory=dict)
+    reason: str = ""
+
+    def files(self) -> dict[str, Path]:
+        """The compiled files keyed by their path inside the FMU's resources."""
+        if self.directory is None:
+            return {}
+        return {f"{CORE_PACKAGE.name}/{_compiled.DIR_NAME}/{p.name}": p
+                for p in sorted(self.directory.iterdir()) if p.is_file()}
+
+    def describe(self) -> Mapping[str, Any]:
+        """The build stamp's ``core`` entry (``python -m runner info`` shows it)."""
+        if self.directory is None:
+            return {"variant": "pure", "reason": self.reason}
+        return {"variant": "compiled", **{k: self.stamp[k] for k in ("abi", "compiler", "mypy", "cflags", "modules")}}
+
+
+def _c_compiler() -> Optional[list[str]]:
+    """The C compiler setuptools would use (sysconfig's CC), if it runs."""
+    import shlex
+    import sysconfig
+    cc = shlex.split(sysconfig.get_config_var("CC") or "cc")
+    cc = shlex.split(os.environ.get("CC", "")) or cc
+    return cc if cc and shutil.which(cc[0]) else None
+
+
+def _compiler_version(cc: Sequence[str]) -> str:
+    try:
+        proc = subprocess.run([*cc, "--version"], capture_output=True, text=True, timeout=60)
+    except (OSError, subprocess.SubprocessError):
+        return "?"
+    return (proc.stdout.splitlines() or ["?"])[0].strip()
+
+
+def compiled_core(pure: bool = False, root: Path = COMPILED_ROOT,
+                  log: Optional[Callable[[str], None]] = print) -> Core:
+    """The compiled core for this interpreter, compiled into ``root/<abi>`` unless its stamp's key
+    (sources, mypy, compiler, flags) is current; a pure core (and one line saying why) without
+    mypyc or a C compiler, with ``pure`` or ``AUVTF_CORE=pure``, or if compiling fails (its
+    ``reason`` says why; ``build_all`` logs it in one line when it builds an FMU with it)."""
+    def pure_core(reason: str) -> Core:
+        return Core(reason=reason)
+
+    if pure or os.environ.get(_compiled.MODE_ENV, "").strip().lower() == "pure":
+        return pure_core("asked for (--pure or AUVTF_CORE=pure)")
+    import importlib.metadata as md
+    try:
+        mypy_version = md.version("mypy")
+    except md.PackageNotFoundError:
+        return pure_core("mypy (mypyc) is not installed: building pure-Python FMUs")
+    cc = _c_compiler()
+    if cc is None:
+        return pure_core("no C compiler found (sysconfig CC / $CC): building pure-Python FMUs")
+    modules = list(_compiled.COMPILED_MODULES)
+    key_items = {"sources": _compiled.sources_digest(CORE_PACKAGE), "mypy": mypy_version,
+                 "compiler": _compiler_version(cc), "cflags": " ".join(CORE_CFLAGS), "modules": modules,
+                 "ext_suffix": _compiled.EXT_SUFFIX, "abi": _compiled.abi_tag(), "group": _compiled.GROUP_NAME,
+                 "child": _COMPILE_CHILD}
+    key = hashlib.sha256(json.dumps(key_items, sort_keys=True).encode()).hexdigest()
+    dest = root / _compiled.abi_tag()
+    stamp = _compiled.read_stamp(dest)
+    if stamp is not None and stamp.get("key") == key:
+        return Core(dest, stamp)
+    if log:
+        log(f"compiling   the core with mypyc {mypy_version} ({len(modules)} modules, {key_items['compiler']})")
+    root.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="auvtf_core_", dir=root) as tmpd:
+        stage = Path(tmpd, "src")
+        (stage / CORE_PACKAGE.name).mkdir(parents=True)
+        for path in CORE_PACKAGE.glob("*.py"):
+            shutil.copyfile(path, stage / CORE_PACKAGE.name / path.name)
+        flags = [*CORE_CFLAGS, f"-ffile-prefix-map={stage}=."]
+        env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1",
+                   CFLAGS=" ".join([os.environ.get("CFLAGS", ""), *flags]).strip())
+        args = {"paths": [f"{CORE_PACKAGE.name}/{m}.py" for m in modules], "group": _compiled.GROUP_NAME}
+        proc = subprocess.run([sys.executable, "-c", _COMPILE_CHILD, json.dumps(args)], cwd=stage, env=env,
+                              capture_output=True, text=True)
+        built = sorted((stage / CORE_PACKAGE.name).glob(f"*{_compiled.EXT_SUFFIX}"))
+        if proc.returncode != 0 or len(built) != len(modules) + 1:
+            lines = [ln for ln in (proc.stdout + proc.stderr).splitlines() if "error" in ln.lower()]
+            return pure_core(f"compiling the core failed ({lines[0].strip() if lines else proc.returncode}): "
+                             "building pure-Python FMUs")
+        out = Path(tmpd, "out")
+        out.mkdir()
+        for path in built:
+            shutil.copyfile(path, out / path.name)
+        stamp = {**key_items, "key": key}
+        del stamp["child"]
+        (out / _compiled.STAMP_NAME).write_text(json.dumps(stamp, indent=1, sort_keys=True) + "\n")
+        if dest.exists():
+            shutil.rmtree(dest)
+        os.replace(out, dest)
+    return Core(dest, stamp)
+
+
 def build_fmu(script: Path | str, out_dir: Path | str = DEFAULT_OUT,
               packages: Iterable[Path | str] = DEFAULT_PACKAGES, force: bool = False,
               options: Optional[Mapping[str, bool]] = None,
-              log: Optional[Callable[[str], None]] = print) -> tuple[Path, bool]:
-    """Build one FMU into out_dir/<stem>.fmu unless its stamp is current; returns (path, built)."""
+              log: Optional[Callable[[str], None]] = print, core: Optional[Core] = None) -> tuple[Path, bool]:
+    """Build one FMU into out_dir/<stem>.fmu unless its stamp is current; returns (path, built).
+
+    ``core``: the compiled modules it carries in ``resources/auvtf/_compiled`` (default: this
+    interpreter's ``compiled_core()``; ``Core()`` for none)."""
+    if core is None:
+        core = compiled_core(log=log)
     script = Path(script).resolve()
     packages = [Path(p).resolve() for p in packages]
     options = dict(DEFAULT_OPTIONS if options is None else options)
@@ -243,6 +383,12 @@ def build_fmu(script: Path | str, out_dir: Path | str = DEFAULT_OUT,
                 target.parent.mkdir(parents=True, exist_ok=True)
                 shutil.copyfile(path, target)
                 files[rel] = target
+            if pkg.name == CORE_PACKAGE.name:
+                for rel, path in core.files().items():
+                    target = stage / rel
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copyfile(path, target)
+                    files[rel] = target
         date = generation_date([script, *packages, Path(__file__)])
         digest = source_digest(files, options, script.stem, date)
         stamp = read_stamp(dest) if dest.is_file() else None
@@ -259,7 +405,7 @@ def build_fmu(script: Path | str, out_dir: Path | str = DEFAULT_OUT,
             raise BuildError(f"{script.name}: expected {built.name} but pythonfmu produced {made} "
                              "(the model class must be named like the script)")
         new_stamp = {"digest": digest, "guid": _model_guid(built), "script": script.name,
-                     "files": sorted(files), "generation_date": date}
+                     "files": sorted(files), "generation_date": date, "core": dict(core.describe())}
         _repack(built, dest, new_stamp)
     if log:
         log(f"built       {_rel(dest)}  guid {new_stamp['guid']}")
@@ -268,15 +414,24 @@ def build_fmu(script: Path | str, out_dir: Path | str = DEFAULT_OUT,
 
 def build_all(out_dir: Path | str = DEFAULT_OUT, force: bool = False,
               specs: Optional[Sequence[FmuSpec]] = None,
-              log: Optional[Callable[[str], None]] = print) -> list[Path]:
-    """Build every FMU of the table (all sources are checked before anything is built)."""
+              log: Optional[Callable[[str], None]] = print, pure: bool = False) -> list[Path]:
+    """Build every FMU of the table (all sources are checked before anything is built), each
+    with the compiled core (``compiled_core``) unless ``pure`` or none can be compiled."""
     specs = FMUS if specs is None else specs
     missing = [_rel(s.script) for s in specs if not s.script.is_file()]
     if missing:
         raise BuildError("missing FMU script(s): " + ", ".join(missing), 2)
     for s in specs:
         _check_inputs(s.script, s.packages)
-    return [build_fmu(s.script, out_dir, s.packages, force, s.options, log)[0] for s in specs]
+    core = compiled_core(pure, log=log)
+    paths, said = [], False
+    for s in specs:
+        path, built = build_fmu(s.script, out_dir, s.packages, force, s.options, log, core)
+        paths.append(path)
+        if built and core.directory is None and not said and log:
+            log(f"pure-Python core: {core.reason}")     # once, when an FMU was built with it
+            said = True
+    return paths
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -284,9 +439,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     ap = argparse.ArgumentParser(description="Build the project's FMUs (only what changed).")
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output directory")
     ap.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    ap.add_argument("--pure", action="store_true", help="carry the pure-Python core only (no mypyc)")
     a = ap.parse_args(argv)
     try:
-        build_all(a.out, a.force)
+        build_all(a.out, a.force, pure=a.pure)
     except BuildError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return exc.status

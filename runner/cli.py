@@ -551,7 +551,7 @@ def _fmu_lines(model: str, path: Path) -> List[str]:
     range a parameter admits (the FMU's own declaration) and the description."""
     from fmpy import read_model_description
 
-    from .cosim.fmus import admissible_texts
+    from .cosim.fmus import admissible_texts, core_variant
     if not path.is_file():
         return [f"  {model}.fmu: not built (run `python -m runner build`)"]
     try:
@@ -564,7 +564,8 @@ def _fmu_lines(model: str, path: Path) -> List[str]:
         start = v.start if v.causality in ("input", "parameter") and v.start is not None else ""
         rows.append((v.name, v.causality or "", v.type, v.unit or v.declaredType and v.declaredType.unit or "",
                      start, ranges.get(v.name, ""), v.description or ""))
-    return [f"  {model}.fmu  guid {md.guid}  ({md.generationTool or 'unknown tool'})"] + text_table(rows, indent="    ")
+    return ([f"  {model}.fmu  guid {md.guid}  ({md.generationTool or 'unknown tool'})",
+             f"    core: {core_variant(path)}"] + text_table(rows, indent="    "))
 
 
 def _cmd_info(args: argparse.Namespace) -> int:

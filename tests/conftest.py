@@ -1,5 +1,12 @@
-"""Test configuration: make the repository's packages importable without installation."""
+"""Test configuration: make the repository's packages importable without installation.
 
+The test process imports the pure-Python core (``AUVTF_CORE=pure`` while ``auvtf`` is imported
+here): the tests test the source, and some replace its functions. Processes the tests start
+(``python -m runner ...``) run whichever core they find, the compiled one once built;
+``tests/test_compiled_core.py`` runs both and compares them bit for bit.
+"""
+
+import os
 import sys
 from pathlib import Path
 
@@ -7,6 +14,15 @@ ROOT = Path(__file__).resolve().parents[1]
 for p in (ROOT / "fmu_src", ROOT):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
+
+_mode = os.environ.get("AUVTF_CORE")
+os.environ["AUVTF_CORE"] = "pure"
+import auvtf  # noqa: E402,F401  (the pure-Python core, before anything else imports it)
+
+if _mode is None:
+    del os.environ["AUVTF_CORE"]
+else:
+    os.environ["AUVTF_CORE"] = _mode
 
 
 def pytest_sessionstart(session):

@@ -83,7 +83,7 @@ def coupled_controller_params(controller_params: Optional[Mapping[str, Any]], al
 def column_names(controller: str = "proposed") -> List[str]:
     spec = controller_spec(controller)
     return (["time"] + [f"plant.{s.name}" for s in plant_model.OUTPUTS]
-            + [f"controller.{s.name}" for s in spec.model.outputs_signals]
+            + [f"controller.{s.name}" for s in spec.model.outputs_signals]  # type: ignore[attr-defined]
             + [f"runner.{n}" for n in RUNNER_SIGNALS])
 
 

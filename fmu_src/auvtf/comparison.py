@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Tuple
+from typing import ClassVar, Tuple
 
 from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .plant import PlantParams, hydro_moments
@@ -77,12 +77,12 @@ class Comparison1Params(SharedControllerParams):
 class QuatTransverseController(SampledAttitudeController):
     """Comparison 1: quaternion-type error, exact nominal model, no saturation compensation."""
 
-    outputs_signals = SampledAttitudeController.outputs_signals + _V_R_SIGNALS + (
+    outputs_signals: ClassVar[Tuple[Signal, ...]] = SampledAttitudeController.outputs_signals + _V_R_SIGNALS + (
         Signal("n_y", "N.m", "nominal model pitch moment n(R, omega) cancelled by the law"),
         Signal("n_z", "N.m", "nominal model yaw moment n(R, omega) cancelled by the law"),
     )
 
-    state_fields = SampledAttitudeController.state_fields + ("v_r", "n")
+    state_fields: ClassVar[Tuple[str, ...]] = SampledAttitudeController.state_fields + ("v_r", "n")
 
     def __init__(self, params: Comparison1Params = Comparison1Params(),
                  nominal: PlantParams = PlantParams()) -> None:
@@ -140,14 +140,14 @@ class Comparison2Params(SharedControllerParams):
 class ObserverAuxController(SampledAttitudeController):
     """Comparison 2: disturbance observer and Chen-Ge saturation auxiliary system."""
 
-    outputs_signals = SampledAttitudeController.outputs_signals + _V_R_SIGNALS + (
+    outputs_signals: ClassVar[Tuple[Signal, ...]] = SampledAttitudeController.outputs_signals + _V_R_SIGNALS + (
         Signal("d_hat_y", "N.m", "disturbance observer estimate, pitch"),
         Signal("d_hat_z", "N.m", "disturbance observer estimate, yaw"),
         Signal("chi_y", "1", "saturation auxiliary state chi, pitch"),
         Signal("chi_z", "1", "saturation auxiliary state chi, yaw"),
     )
 
-    state_fields = SampledAttitudeController.state_fields + ("v_r", "s", "d_hat", "chi", "_rates_prev", "_first")
+    state_fields: ClassVar[Tuple[str, ...]] = SampledAttitudeController.state_fields + ("v_r", "s", "d_hat", "chi", "_rates_prev", "_first")
 
     def __init__(self, params: Comparison2Params = Comparison2Params()) -> None:
         params.validate()

@@ -51,7 +51,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, Dict, Mapping, Optional, Tuple
+from typing import Any, ClassVar, Dict, Mapping, Optional, Tuple
 
 from . import so3
 from .predictor import DelayPredictor
@@ -186,9 +186,9 @@ def initial_eps_sign(mode: str) -> int:
 class SampledAttitudeController(ABC):
     """Base class: kinematic loop, alpha integration, feedforward derivative, timing."""
 
-    outputs_signals: Tuple[Signal, ...] = COMMON_OUTPUTS
+    outputs_signals: ClassVar[Tuple[Signal, ...]] = COMMON_OUTPUTS
     #: Attributes that, with the parameters, determine the future (for snapshot/restore).
-    state_fields: Tuple[str, ...] = (
+    state_fields: ClassVar[Tuple[str, ...]] = (
         "alpha", "alpha_dot", "rho", "jac", "err", "omega_c", "omega_c_dot", "tau_cmd", "e_w",
         "t_prev", "_r_e_prev", "_roll_rate_prev", "_setpoint", "_r_d", "eps_sign",
         "_commands_before", "_moment", "_measured_prev", "measured_omega", "law_state",
@@ -278,7 +278,8 @@ class SampledAttitudeController(ABC):
         p, q, r = omega
         r_law, p_law, reference_rate = r_e, p, None
         if self._roll is not None:
-            r_law, p_law, reference_rate = self._steer_roll(r_e, measured_rotation, self.measured_omega[0], h)
+            r_law, p_law, reference_rate = self._steer_roll(self._roll, r_e, measured_rotation,
+                                                            self.measured_omega[0], h)
         u, self.rho, self.jac = self._kinematic_command(r_law, self.alpha, p_law, self.rho, reference_rate)
         omega_c = (u[0], u[1])
         self.alpha_dot = u[2]
@@ -303,12 +304,13 @@ class SampledAttitudeController(ABC):
         self.t_prev = t
         return self.tau_cmd
 
-    def _steer_roll(self, r_e: Mat3, rotation: Mat3, p: float, h: float) -> Tuple[Mat3, float, Vec3]:
+    def _steer_roll(self, roll: RollTiltLoop, r_e: Mat3, rotation: Mat3, p: float,
+                    h: float) -> Tuple[Mat3, float, Vec3]:
         """The gravity-tilt roll loop (``auvtf.roll``): the error the law steers, the roll rate it
         sees (none: roll is this loop's) and its reference rate (the tilt's). The loop acts on the
         measured rotation and roll rate, not on the delay predictor's (its nominal model locks roll)."""
         phi_e = twist_angle(so3.matmul_tn(self._r_d, rotation))
-        self.roll_state, gamma_dot = self._roll.step(self.roll_state, h, phi_e, p, rotation[2][0])
+        self.roll_state, gamma_dot = roll.step(self.roll_state, h, phi_e, p, rotation[2][0])
         return steered_error(r_e, phi_e, self.roll_state[1]), 0.0, (0.0, 0.0, gamma_dot)
 
     def _choose_eps_sign(self, theta_d: float, rotation: Mat3) -> None:
@@ -352,14 +354,24 @@ class SampledAttitudeController(ABC):
 
         A shallow copy of the attributes is a complete copy of the state, because every state
         attribute holds an immutable value (floats, tuples, None) that ``step`` replaces rather
-        than mutates (a test checks this). Unlike ``snapshot`` it is not plain data.
+        than mutates (a test checks this). Unlike ``snapshot`` it is not plain data. Compiled
+        (``auvtf.compiled``) an instance has no ``__dict__``: there the copy is of the state
+        fields and the kinematics their eps_sign selects, all that ``step`` assigns.
         """
-        return self.__dict__.copy()
+        attrs = getattr(self, "__dict__", None)
+        if attrs is not None:
+            return dict(attrs)
+        return {name: getattr(self, name) for name in self.state_fields + ("kinematics",)}
 
     def rollback(self, checkpoint: Dict[str, Any]) -> None:
         """Return to a ``checkpoint`` of this instance (all or nothing for a failed step)."""
-        self.__dict__.clear()
-        self.__dict__.update(checkpoint)
+        attrs = getattr(self, "__dict__", None)
+        if attrs is not None:
+            attrs.clear()
+            attrs.update(checkpoint)
+            return
+        for name, value in checkpoint.items():
+            setattr(self, name, value)
 
     def _advance_alpha(self, h: float) -> None:
         n = self._substeps

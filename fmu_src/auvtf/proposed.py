@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass
-from typing import Tuple
+from typing import ClassVar, Tuple
 
 from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .it2fls import EULER_PARTITION, GRAVITY_PARTITION, INPUT_SETS, IntervalType2Fls
@@ -127,7 +127,7 @@ def saturated_lambda_step(lam: Vec2, e_w: Vec2, dtau: Vec2, K_lam: float, eps_la
 class TransverseFuzzyController(SampledAttitudeController):
     """The proposed controller as a stepping model (see module docstring)."""
 
-    outputs_signals = SampledAttitudeController.outputs_signals + (
+    outputs_signals: ClassVar[Tuple[Signal, ...]] = SampledAttitudeController.outputs_signals + (
         Signal("lambda_y", "1", "saturation auxiliary state lambda, pitch"),
         Signal("lambda_z", "1", "saturation auxiliary state lambda, yaw"),
         Signal("x_y", "1", "robust-term filter state x, pitch"),
@@ -137,7 +137,7 @@ class TransverseFuzzyController(SampledAttitudeController):
     ) + tuple(Signal(f"fls_weight_y_{i + 1}", "1", f"IT2-FLS weight Theta[{i + 1}, pitch]") for i in range(FLS_RULES)) \
       + tuple(Signal(f"fls_weight_z_{i + 1}", "1", f"IT2-FLS weight Theta[{i + 1}, yaw]") for i in range(FLS_RULES))
 
-    state_fields = SampledAttitudeController.state_fields + ("theta_y", "theta_z", "lam", "x", "xi", "d_hat")
+    state_fields: ClassVar[Tuple[str, ...]] = SampledAttitudeController.state_fields + ("theta_y", "theta_z", "lam", "x", "xi", "d_hat")
 
     def __init__(self, params: ProposedParams = ProposedParams()) -> None:
         params.validate()

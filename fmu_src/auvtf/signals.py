@@ -83,7 +83,7 @@ def admissible(f: Field) -> str:
         text = meta["bounds"].text()
     else:
         text = {"float": "any finite value", "int": "any integer", "str": "any text"}.get(
-            getattr(f.type, "__name__", f.type), "any")
+            str(getattr(f.type, "__name__", f.type)), "any")
     return f"{text}; {meta['constraint']}" if meta.get("constraint") else text
 
 

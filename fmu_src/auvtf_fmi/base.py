@@ -575,11 +575,25 @@ class FmuBase(Fmi2Slave):
         self._guid_read = False
         self._restoring = False             # set_outputs is a no-op while a state is restored
         self._dedupe_sys_path()
+        self._report_core()
         try:
             self.on_create()
         except BaseException as exc:
             self._fail = f"on_create failed: {type(exc).__name__}: {exc}"
             self._log(Fmi2Status.error, self._fail)
+
+    def _report_core(self) -> None:
+        """Log one line if this FMU carries the compiled core (``auvtf.compiled``) but runs the
+        pure-Python one: another Python version or platform, or a host that had already imported
+        ``auvtf`` as pure Python (the results are the same bit for bit, only slower)."""
+        try:
+            core = getattr(sys.modules.get("auvtf"), "CORE", None)
+            res = self.resources
+            if core is not None and not core.compiled and res and \
+                    os.path.isfile(os.path.join(res, "auvtf", "_compiled", "core_stamp.json")):
+                self.log_info(f"running the pure-Python core, not the compiled one this FMU carries: {core.reason}")
+        except Exception:
+            pass
 
     def _dedupe_sys_path(self) -> None:
         """Drop repeated copies of our resources dir that pythonfmu adds on every instantiate."""

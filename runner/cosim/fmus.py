@@ -51,6 +51,36 @@ def admissible_texts(path: Path) -> Dict[str, str]:
     return out
 
 
+#: Where an FMU carries the compiled core and its stamp (``auvtf.compiled``'s DIR_NAME and
+#: STAMP_NAME inside the embedded package).
+CORE_STAMP = "resources/auvtf/_compiled/core_stamp.json"
+
+
+def core_variant(path: Path) -> str:
+    """Which core an FMU carries, as one line: compiled (by which mypy, for which ABI, and whether
+    this interpreter can load it) or pure Python."""
+    import json
+    import zipfile
+
+    import auvtf
+    from auvtf.compiled import EXT_SUFFIX, abi_tag
+    try:
+        with zipfile.ZipFile(path) as zf:
+            stamp = json.loads(zf.read(CORE_STAMP)) if CORE_STAMP in zf.namelist() else None
+    except (OSError, ValueError, zipfile.BadZipFile) as exc:
+        return f"unreadable: {' '.join(str(exc).split())}"
+    if not isinstance(stamp, dict):
+        return "pure Python"
+    abi = stamp.get("abi", "?")
+    if stamp.get("ext_suffix") != EXT_SUFFIX:
+        here = f"this interpreter ({abi_tag()}) would run its pure-Python modules"
+    elif auvtf.CORE.compiled:
+        here = "this process runs the compiled core"
+    else:
+        here = f"this process runs the pure-Python core: {auvtf.CORE.reason}"
+    return f"compiled (mypyc {stamp.get('mypy', '?')}, {abi}; {here})"
+
+
 def sha256_of(path: Path) -> str:
     """Hex SHA-256 of a file's bytes."""
     h = hashlib.sha256()
