@@ -339,8 +339,11 @@ def compiled_core(pure: bool = False, root: Path = COMPILED_ROOT,
         built = sorted((stage / CORE_PACKAGE.name).glob(f"*{_compiled.EXT_SUFFIX}"))
         if proc.returncode != 0 or len(built) != len(modules) + 1:
             lines = [ln for ln in (proc.stdout + proc.stderr).splitlines() if "error" in ln.lower()]
-            return pure_core(f"compiling the core failed ({lines[0].strip() if lines else proc.returncode}): "
+            core = pure_core(f"compiling the core failed ({lines[0].strip() if lines else proc.returncode}): "
                              "building pure-Python FMUs")
+            if log:
+                log(f"pure-Python core: {core.reason}")
+            return core
         out = Path(tmpd, "out")
         out.mkdir()
         for path in built:

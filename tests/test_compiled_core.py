@@ -158,3 +158,19 @@ def test_the_compiled_core_is_carried_stamped_and_reproducible(core, tmp_path):
     assert stamp["core"]["variant"] == "compiled" and stamp["core"]["abi"] == compiled.abi_tag()
     assert "-ffp-contract=off" in stamp["core"]["cflags"] and "-fno-fast-math" in stamp["core"]["cflags"]
     assert {f"auvtf/_compiled/{n}" for n in carried} <= set(stamp["files"])     # in the digest
+
+
+@pytest.mark.parametrize("controller", ["proposed", "comparison1", "comparison2"])
+def test_the_compiled_checkpoint_copies_every_state_field(controller):
+    """``_copy_state`` (the checkpoint of a compiled controller, which has no ``__dict__``) copies
+    the kinematics and every state field: each set to an object of its own here (pure Python)."""
+    from auvtf.registry import controller_spec
+    spec = controller_spec(controller)
+    c = spec.model(spec.params())
+    names = ("kinematics",) + c.state_fields
+    for name in names:
+        setattr(c, name, object())
+    twin = c._new_twin()
+    assert type(twin) is type(c) and twin.params == c.params
+    twin._copy_state(c)
+    assert [n for n in names if getattr(twin, n) is not getattr(c, n)] == []

@@ -110,7 +110,9 @@ def simulate(scenario: Scenario, controller: str = "proposed",
     step_ns = step_nanoseconds(h) if jacobi else 0
     for k in range(n + 1):
         t = jacobi_time(k, step_ns) if jacobi else scenario.time(k)
-        y = plant.outputs()
+        y = plant.output_values()          # the values of plant.OUTPUTS (the rotation's rows first)
+        rotation = ((y[0], y[1], y[2]), (y[3], y[4], y[5]), (y[6], y[7], y[8]))
+        omega = (y[13], y[14], y[15])
         theta_d, psi_d = scenario.setpoint(t)
         if jacobi:
             # libcosim's fixed-step algorithm on the exported system (runner/cosim/osp.py): every FMU
@@ -121,12 +123,12 @@ def simulate(scenario: Scenario, controller: str = "proposed",
             # gets the torque applied over the previous interval, as in Gauss-Seidel.
             applied = scenario.saturate(command_prev if direct else command_older)
             command_older = command_prev
-            command_prev = ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev,
+            command_prev = ctrl.step(t, rotation, omega, theta_d, psi_d, applied_prev,
                                      jacobi_time(k + 1, step_ns) - t)
         else:
-            applied = scenario.saturate(ctrl.step(t, y.rotation, y.omega, theta_d, psi_d, applied_prev, h))
+            applied = scenario.saturate(ctrl.step(t, rotation, omega, theta_d, psi_d, applied_prev, h))
         dist = scenario.disturbance(t)
-        rows.append((t,) + y.values() + ctrl.output_values()
+        rows.append((t,) + y + ctrl.output_values()
                     + (theta_d, psi_d, applied[0], applied[1], dist[0], dist[1], dist[2]))
         if k < n:
             plant.step(jacobi_time(k + 1, step_ns) - t if jacobi else h, applied, dist)
@@ -134,4 +136,4 @@ def simulate(scenario: Scenario, controller: str = "proposed",
         if progress is not None:
             progress(k + 1, n + 1)
     names = column_names(controller)
-    return {name: [row[i] for row in rows] for i, name in enumerate(names)}
+    return {name: list(column) for name, column in zip(names, zip(*rows))}

@@ -107,6 +107,14 @@ class QuatTransverseController(SampledAttitudeController):
         return (-self.n[0] + prm.J0_y * self.omega_c_dot[0] - prm.K2_y * ey - cross[0],
                 -self.n[1] + prm.J0_z * self.omega_c_dot[1] - prm.K2_z * ez - cross[1])
 
+    def _new_twin(self) -> "QuatTransverseController":
+        return QuatTransverseController(self.params)
+
+    def _copy_state(self, src: SampledAttitudeController) -> None:
+        super()._copy_state(src)
+        assert isinstance(src, QuatTransverseController)
+        self.v_r, self.n = src.v_r, src.n
+
     def _diagnostics(self) -> Tuple[float, ...]:
         return self.v_r + self.n
 
@@ -204,6 +212,15 @@ class ObserverAuxController(SampledAttitudeController):
         ey, ez = self.e_w
         return (prm.J0_y * self.omega_c_dot[0] - prm.K_w * (ey - self.chi[0]) - self.d_hat[0] - cross[0],
                 prm.J0_z * self.omega_c_dot[1] - prm.K_w * (ez - self.chi[1]) - self.d_hat[1] - cross[1])
+
+    def _new_twin(self) -> "ObserverAuxController":
+        return ObserverAuxController(self.params)
+
+    def _copy_state(self, src: SampledAttitudeController) -> None:
+        super()._copy_state(src)
+        assert isinstance(src, ObserverAuxController)
+        self.v_r, self.s, self.d_hat, self.chi = src.v_r, src.s, src.d_hat, src.chi
+        self._rates_prev, self._first = src._rates_prev, src._first
 
     def _diagnostics(self) -> Tuple[float, ...]:
         return self.v_r + self.d_hat + self.chi

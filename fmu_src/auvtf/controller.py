@@ -82,6 +82,10 @@ INPUTS: Tuple[Signal, ...] = ROTATION_SIGNALS + RATE_SIGNALS + (
 )
 
 
+#: Whether this module runs compiled (``auvtf.compiled``): its instances have no ``__dict__``
+#: then, which ``SampledAttitudeController.checkpoint`` copies in pure Python.
+_COMPILED = not __file__.endswith(".py")
+
 #: Upper bound of ``substeps``: each sub-step costs a kinematic evaluation per sample.
 MAX_SUBSTEPS = 1000
 #: Upper bound of ``delay_steps``: each step of delay costs a nominal-model step per sample.
@@ -240,6 +244,7 @@ class SampledAttitudeController(ABC):
         self.measured_omega: Vec3 = (0.0, 0.0, 0.0)
         #: (R, omega) the law acted on at the last step: the measurement, or its prediction.
         self.law_state: Tuple[Mat3, Vec3] = (so3.IDENTITY, (0.0, 0.0, 0.0))
+        self._twin: Optional[SampledAttitudeController] = None      # the compiled checkpoint
 
     # -- the contract's step ---------------------------------------------------------------
 
@@ -349,29 +354,49 @@ class SampledAttitudeController(ABC):
             setattr(self, name, _as_tuples(state[name]))
         self.kinematics = self._kinematics_of[sign]
 
-    def checkpoint(self) -> Dict[str, Any]:
+    def checkpoint(self) -> Any:
         """A cheap undo point for one ``step`` (``rollback`` returns to it).
 
         A shallow copy of the attributes is a complete copy of the state, because every state
         attribute holds an immutable value (floats, tuples, None) that ``step`` replaces rather
-        than mutates (a test checks this). Unlike ``snapshot`` it is not plain data. Compiled
-        (``auvtf.compiled``) an instance has no ``__dict__``: there the copy is of the state
-        fields and the kinematics their eps_sign selects, all that ``step`` assigns.
-        """
-        attrs = getattr(self, "__dict__", None)
-        if attrs is not None:
-            return dict(attrs)
-        return {name: getattr(self, name) for name in self.state_fields + ("kinematics",)}
+        than mutates (a test checks this). Unlike ``snapshot`` it is not plain data.
 
-    def rollback(self, checkpoint: Dict[str, Any]) -> None:
+        Compiled (``auvtf.compiled``) an instance has no ``__dict__``, and reading its attributes
+        by name boxes every float: there the checkpoint is a twin instance (made once, same
+        parameters) into which ``_copy_state`` copies the state natively, so it holds until the
+        next ``checkpoint()`` (the FMU glue holds one at a time).
+        """
+        if not _COMPILED:
+            return dict(self.__dict__)
+        twin = self._twin
+        if twin is None:
+            twin = self._twin = self._new_twin()
+        twin._copy_state(self)
+        return twin
+
+    def rollback(self, checkpoint: Any) -> None:
         """Return to a ``checkpoint`` of this instance (all or nothing for a failed step)."""
-        attrs = getattr(self, "__dict__", None)
-        if attrs is not None:
-            attrs.clear()
-            attrs.update(checkpoint)
-            return
-        for name, value in checkpoint.items():
-            setattr(self, name, value)
+        if not _COMPILED:
+            self.__dict__.clear()
+            self.__dict__.update(checkpoint)
+        else:
+            self._copy_state(checkpoint)
+
+    @abstractmethod
+    def _new_twin(self) -> "SampledAttitudeController":
+        """A new instance with the same parameters (the compiled checkpoint)."""
+
+    def _copy_state(self, src: "SampledAttitudeController") -> None:
+        """Set ``state_fields`` and the kinematics (what ``step`` assigns) to those of ``src``, an
+        instance of the same class (a test holds this list to ``state_fields``)."""
+        self.kinematics = src.kinematics
+        self.alpha, self.alpha_dot, self.rho, self.jac, self.err = src.alpha, src.alpha_dot, src.rho, src.jac, src.err
+        self.omega_c, self.omega_c_dot, self.tau_cmd, self.e_w = src.omega_c, src.omega_c_dot, src.tau_cmd, src.e_w
+        self.t_prev, self._r_e_prev, self._roll_rate_prev = src.t_prev, src._r_e_prev, src._roll_rate_prev
+        self._setpoint, self._r_d, self.eps_sign = src._setpoint, src._r_d, src.eps_sign
+        self._commands_before, self._moment, self._measured_prev = src._commands_before, src._moment, src._measured_prev
+        self.measured_omega, self.law_state, self.roll_state = src.measured_omega, src.law_state, src.roll_state
+        self._reference_rate_prev = src._reference_rate_prev
 
     def _advance_alpha(self, h: float) -> None:
         n = self._substeps

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Sequence, Tuple
+from typing import List, Sequence, Tuple
 
 INPUT_SETS = ("gravity", "euler")
 #: Inputs of the system: [p, q, r] and two attitude components (``INPUT_SETS``).
@@ -58,6 +58,11 @@ class IntervalType2Fls:
             tuple((m1 - m2 * i, 1.0 / m3) for m1, m2, m3 in zip(partition.m1, partition.m2, partition.m3))
             for i in range(rules)
         )
+        # The same per rule as one flat 10-tuple (c0, 1/s0, ..., c4, 1/s4) for ``basis``: a
+        # fixed-length tuple unpacks into native floats when compiled (auvtf.compiled).
+        self._flat_rules: Tuple[Tuple[float, float, float, float, float, float, float, float, float, float], ...] = \
+            tuple((r[0][0], r[0][1], r[1][0], r[1][1], r[2][0], r[2][1], r[3][0], r[3][1], r[4][0], r[4][1])
+                  for r in self._rules)
         self._lower_scale = 1.0 / (width_ratio * width_ratio)
 
     def basis(self, x: Sequence[float]) -> Tuple[float, ...]:
@@ -67,16 +72,15 @@ class IntervalType2Fls:
         direct form the tests compare it with.
         """
         x0, x1, x2, x3, x4 = x
-        exponents = []
-        for (c0, s0), (c1, s1), (c2, s2), (c3, s3), (c4, s4) in self._rules:
+        exponents: List[float] = []
+        for c0, s0, c1, s1, c2, s2, c3, s3, c4, s4 in self._flat_rules:
             d0, d1, d2 = (x0 - c0) * s0, (x1 - c1) * s1, (x2 - c2) * s2
             d3, d4 = (x3 - c3) * s3, (x4 - c4) * s4
             exponents.append(d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d4 * d4)
         a_min = min(exponents)
         k = self._lower_scale
-        exp = math.exp
         # f_up = exp(-a), f_lo = exp(-a k); both divided by exp(-a_min).
-        weights = [exp(a_min - a) + exp(a_min - a * k) for a in exponents]
+        weights = [math.exp(a_min - a) + math.exp(a_min - a * k) for a in exponents]
         total = math.fsum(weights)
         return tuple([w / total for w in weights])
 

@@ -193,6 +193,15 @@ class TransverseFuzzyController(SampledAttitudeController):
             -prm.k3 * ez - d_z + prm.J0_z * self.omega_c_dot[1] - self.lam[1] + prm.B * self.x[1],
         )
 
+    def _new_twin(self) -> "TransverseFuzzyController":
+        return TransverseFuzzyController(self.params)
+
+    def _copy_state(self, src: SampledAttitudeController) -> None:
+        super()._copy_state(src)
+        assert isinstance(src, TransverseFuzzyController)
+        self.theta_y, self.theta_z, self.lam, self.x = src.theta_y, src.theta_z, src.lam, src.x
+        self.xi, self.d_hat = src.xi, src.d_hat
+
     def _diagnostics(self) -> Tuple[float, ...]:
         return (self.lam[0], self.lam[1], self.x[0], self.x[1], self.d_hat[0], self.d_hat[1]) \
             + self.theta_y + self.theta_z
