@@ -50,11 +50,13 @@ import build_fmu  # noqa: E402
 
 CONTROLLERS = ("proposed", "comparison1", "comparison2")
 RESULTS = HERE / "results"
-#: Targets of the issue (measured here, never by timed tests).
-TARGET_WALL = 0.5            # s, Scenario 1 through the FMUs with the proposed controller
+#: Targets of issues 5 and 16 (measured here, never by timed tests).
+TARGET_WALL = 0.25           # s, Scenario 1 through the FMUs with the proposed controller (issue 16; 5: 0.5)
+TARGET_WALL_OVER_FLOOR = 1.8  # that wall time / the call floor's wall time (issue 16)
+TARGET_INPROC = 0.10         # s, the in-process closed loop, Scenario 1, proposed (issue 16)
 TARGET_FMI_OVER_FLOOR = 2.0  # (co-sim loop - in-process) / call floor
 TARGET_LIBCOSIM_RATIO = 2.0  # libcosim wall / fmpy wall
-TARGET_COMPARE = 10.0        # s, `python -m runner compare` (6 runs)
+TARGET_COMPARE = 4.0         # s, `python -m runner compare` (6 runs; issue 16; 5: 10)
 TARGET_PEAK_BYTES = 200e6    # peak RSS of one run
 LINEAR_TOLERANCE = 0.20      # per-step time at 4x/16x within +-20 % of 1x counts as linear
 
@@ -147,7 +149,9 @@ def cpu_description() -> Dict[str, Any]:
 
 
 def versions() -> Dict[str, str]:
-    out = {"python": platform.python_version() + f" ({platform.python_implementation()})"}
+    import auvtf
+    out = {"python": platform.python_version() + f" ({platform.python_implementation()})",
+           "auvtf core": auvtf.CORE.describe()}
     for dist in ("numpy", "FMPy", "pythonfmu", "libcosimpy", "matplotlib", "scipy"):
         try:
             out[dist] = md.version(dist)
@@ -1023,6 +1027,10 @@ class Report:
         if "proposed" in C:
             out.append(target("Scenario 1 through the FMUs, proposed", "<=", TARGET_WALL, "s",
                               {"proposed": mw("proposed", "fmpy")}))
+            out.append(target("through the FMUs / call floor (wall), proposed", "<=", TARGET_WALL_OVER_FLOOR, "x",
+                              {"proposed": mw("proposed", "fmpy") / mw("proposed", "floor")}))
+            out.append(target("in-process closed loop, proposed", "<=", TARGET_INPROC, "s",
+                              {"proposed": mw("proposed", "inproc")}))
         out.append(target("FMI adds / call floor", "<=", TARGET_FMI_OVER_FLOOR, "x",
                           {c: self.fmi_adds(c) / mw(c, "floor", "loop") for c in C}))
         out.append(target("fmpy faster than libcosim by", ">=", TARGET_LIBCOSIM_RATIO, "x",
@@ -1081,6 +1089,12 @@ class Report:
             L.append(f"| Scenario 1 ({n} steps) through the FMUs, proposed controller: wall <= {TARGET_WALL} s "
                      f"| {w:.3f} s (`RunResult.wall_time`, median of {self.repeat}; CPU time of the call "
                      f"{mw('proposed', 'fmpy', 'cpu'):.3f} s) | {verdict(w <= TARGET_WALL)} |")
+            fl = mw("proposed", "floor")
+            L.append(f"| ... and <= {TARGET_WALL_OVER_FLOOR:g} x the FMI call floor (wall) | {w:.3f} s vs floor "
+                     f"{fl:.3f} s = {w / fl:.2f} x | {verdict(w <= TARGET_WALL_OVER_FLOOR * fl)} |")
+            ip = mw("proposed", "inproc")
+            L.append(f"| in-process closed loop (`auvtf.closed_loop.simulate`), proposed: <= {TARGET_INPROC:g} s "
+                     f"| {ip:.3f} s (median of {self.repeat}) | {verdict(ip <= TARGET_INPROC)} |")
         for c in C:
             adds, fl = self.fmi_adds(c), mw(c, "floor", "loop")
             adds_cpu, fl_cpu = self.fmi_adds(c, "loop_cpu"), mw(c, "floor", "loop_cpu")

@@ -60,6 +60,16 @@ _CHILD = textwrap.dedent("""
     first = c.step(0.1, *args, (15.0, -15.0)) + c.output_values()
     c.rollback(cp)
     out["rollback"] = first == c.step(0.1, *args, (15.0, -15.0)) + c.output_values()
+    # the core's dataclasses pickle and come back equal (process pools, campaign workers)
+    import pickle
+    from auvtf.plant import PlantParams, PlantState, PlantOutputs
+    from auvtf.plant6dof import SixDofParams
+    from auvtf.it2fls import GRAVITY_PARTITION
+    from auvtf.comparison import Comparison1Params, Comparison2Params
+    objs = [paper_scenario(1), paper_scenario(2), PlantParams(), PlantState(), SixDofParams(), GRAVITY_PARTITION,
+            spec.params(), Comparison1Params(), Comparison2Params(eps=0.2),
+            PlantOutputs.of(tuple(float(i) for i in range(23)))]
+    out["pickle"] = all(pickle.loads(pickle.dumps(o)) == o for o in objs)
     print(json.dumps(out))
 """)
 
@@ -92,7 +102,7 @@ def test_compiled_and_pure_cores_agree_bit_for_bit_on_both_scenarios(core):
     for key in fast:
         if not key.endswith("/log"):
             assert fast[key] == slow[key], key
-    assert fast["rollback"] is True
+    assert fast["rollback"] is True and fast["pickle"] is True
     assert fast["fmu/1/proposed"] == fast["in-process/1/proposed"]
     # the FMUs carry the compiled core; a pure host makes them run its modules, and says so once each
     assert fast["fmu/1/log"] == []

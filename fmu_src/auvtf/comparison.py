@@ -36,11 +36,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar, Tuple
+from typing import Any, ClassVar, Tuple
 
 from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .plant import PlantParams, hydro_moments
-from .signals import NONNEGATIVE, POSITIVE, Signal, Vec2, param
+from .signals import NONNEGATIVE, POSITIVE, Signal, Vec2, param, reduce_fields
 from .so3 import Mat3, Vec3
 from .transverse import quaternion_signal
 
@@ -63,6 +63,9 @@ def _b_e_transpose_v(jac: Mat3, v: Vec3) -> Vec2:
 class Comparison1Params(SharedControllerParams):
     """Gains of Comparison 1: docs/controller.md, "Comparison 1", retuned by the same gain study as
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
 
     K1_rates: float = param(0.84, "1/s", "kinematic gain on v_R, rate components (K1[0,0], K1[1,1])", bounds=POSITIVE)
@@ -123,6 +126,9 @@ class QuatTransverseController(SampledAttitudeController):
 class Comparison2Params(SharedControllerParams):
     """Gains of Comparison 2: docs/controller.md, "Comparison 2", retuned by the same gain study as
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
 
     K1_rates: float = param(0.294, "1/s", "kinematic gain on v_R, rate components", bounds=POSITIVE)

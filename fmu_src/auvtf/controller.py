@@ -57,7 +57,7 @@ from . import so3
 from .predictor import DelayPredictor
 from .roll import ROLL_CONTROL_MODES, ROLL_REST, RollTiltLoop, steered_error, twist_angle
 from .signals import (NONNEGATIVE, POSITIVE, RATE_SIGNALS, ROTATION_SIGNALS, Bounds, Signal, Vec2, check_finite,
-                      check_range, param)
+                      check_range, param, reduce_fields)
 from .so3 import Mat3, Vec3
 from .transverse import ErrorSignal, TransverseKinematics, validate_eps
 
@@ -97,6 +97,9 @@ EPS_SIGN_MODES = ("rule", "positive", "negative")
 @dataclass(frozen=True)
 class SharedControllerParams:
     """The parameters every controller has (each controller's dataclass extends this one)."""
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
     eps: float = param(0.1, "rad", "abs(eps): magnitude of the transverse parameter, the angle of f(alpha), "
                        "in (0, 2 pi); its sign is chosen by eps_sign", bounds=Bounds(0.0, 2.0 * math.pi))

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import List, Sequence, Tuple
+from typing import Any, List, Sequence, Tuple
+
+from .signals import reduce_fields
 
 INPUT_SETS = ("gravity", "euler")
 #: Inputs of the system: [p, q, r] and two attitude components (``INPUT_SETS``).
@@ -26,6 +28,9 @@ INPUTS = 5
 @dataclass(frozen=True)
 class Partition:
     """Centers ``c_ij = m1_j - m2_j * i`` and widths ``m3_j`` for input j, rule i = 0..N-1."""
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
     m1: Tuple[float, ...]
     m2: Tuple[float, ...]

@@ -15,10 +15,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, Sequence, Tuple
+from typing import Any, Callable, Sequence, Tuple
 
 from . import so3
-from .signals import POSITIVE, RATE_SIGNALS, ROTATION_SIGNALS, Signal, check_finite, check_range, param
+from .signals import (POSITIVE, RATE_SIGNALS, ROTATION_SIGNALS, Signal, check_finite, check_range, param,
+                      reduce_fields)
 from .so3 import Mat3, Quat, Vec3
 
 ROLL_MODES = ("locked", "free")
@@ -34,6 +35,9 @@ class PlantParams:
     Inertias include added mass: ``Jx = Ixx - K_pdot``, ``Jy = Jz = Iyy - M_qdot``.
     Moment coefficients follow Prestero's REMUS model as printed in the paper's appendix.
     """
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
     Jx: float = param(0.177 + 0.0704, "kg.m2", "roll inertia including added mass (Ixx - K_pdot)", bounds=POSITIVE)
     Jy: float = param(3.45 + 4.88, "kg.m2", "pitch inertia including added mass (Iyy - M_qdot)", bounds=POSITIVE)
@@ -85,6 +89,9 @@ def hydro_moments(params: PlantParams, omega: Vec3, gravity_body: Vec3) -> Vec3:
 @dataclass
 class PlantState:
     """Attitude (unit quaternion, q0 >= 0 not enforced internally), body rates and NED position."""
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
     quat: Quat = (1.0, 0.0, 0.0, 0.0)
     omega: Vec3 = (0.0, 0.0, 0.0)
@@ -415,6 +422,9 @@ def contract_values(q0: float, q1: float, q2: float, q3: float, p: float, q: flo
 @dataclass(frozen=True)
 class PlantOutputs:
     """One sample of the plant's measured signals."""
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
     rotation: Mat3
     quat: Quat

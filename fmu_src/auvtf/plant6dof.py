@@ -20,11 +20,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Callable, NamedTuple, Sequence, Tuple
+from typing import Any, Callable, NamedTuple, Sequence, Tuple
 
 from . import so3
 from .plant import PlantParams, contract_values, internal_steps
-from .signals import NONNEGATIVE, POSITIVE, Bounds, check_finite, check_range, param
+from .signals import NONNEGATIVE, POSITIVE, Bounds, check_finite, check_range, param, reduce_fields
 from .so3 import Mat3, Vec3
 
 #: Acceleration of gravity (m/s2): W = m g.
@@ -44,6 +44,9 @@ class SixDofParams:
     setpoint), the rate drags ``K_pp``, ``M_qq``, ``N_rr`` and the combined ``M_uq``, ``N_ur``. Added-mass derivatives are negative (``X_udot`` = -A11); each sum named
     in a description is Prestero's combined coefficient (added-mass part + lift).
     """
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
     m: float = param(30.48, "kg", "6dof: vehicle mass (W = m g, g = 9.81)", bounds=POSITIVE)
     z_g: float = param(0.0196, "m", "6dof: centre of gravity below the centre of buoyancy (the origin)")

@@ -8,9 +8,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Sequence, Tuple
+from typing import Any, Sequence, Tuple
 
-from .signals import Vec2
+from .signals import Vec2, reduce_fields
 from .so3 import Vec3
 
 
@@ -22,6 +22,9 @@ def clip_torque(tau: Vec2, limit: float) -> Vec2:
 @dataclass(frozen=True)
 class SetpointSegment:
     """Hold (theta_d, psi_d) up to and including time ``until`` (s)."""
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
     until: float
     theta_d: float
@@ -68,6 +71,9 @@ class SinusoidalDisturbance:
     Defaults: the paper's ocean disturbance, w = 0.02 pi rad/s.
     """
 
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
+
     omega: float = 0.02 * math.pi
     sin_amp: Vec3 = (-0.1, 0.2, -0.2)
     cos_amp: Vec3 = (0.2, -0.3, 0.1)
@@ -81,6 +87,9 @@ class SinusoidalDisturbance:
 @dataclass(frozen=True)
 class Scenario:
     """One experiment: duration, communication step, setpoints, disturbance, torque limit."""
+
+    def __reduce__(self) -> Tuple[Any, ...]:
+        return reduce_fields(self)
 
     name: str
     stop_time: float

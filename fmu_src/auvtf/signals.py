@@ -64,6 +64,15 @@ POSITIVE = Bounds(0.0)
 NONNEGATIVE = Bounds(0.0, low_open=False)
 
 
+
+def reduce_fields(obj: Any) -> Tuple[Any, ...]:
+    """``__reduce__`` of the core's dataclasses: rebuilt by their constructor from their fields.
+
+    Compiled (``auvtf.compiled``) an instance has no ``__dict__`` for pickle to restore, and a
+    frozen one refuses ``setattr``; a rebuilt one is the same in either variant (process pools
+    and campaign workers pickle scenarios and parameters)."""
+    return (type(obj), tuple(getattr(obj, f.name) for f in fields(obj)))
+
 def param(default: Any, unit: str, description: str, *, bounds: Bounds | None = None,
           choices: Tuple[str, ...] | None = None, constraint: str = "") -> Any:
     """A dataclass field that documents a model parameter (exported as an FMU parameter): its

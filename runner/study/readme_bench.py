@@ -74,7 +74,8 @@ def _machine_line(s: Mapping[str, Any]) -> str:
     m, v, load = s["machine"], s["versions"], s["load"]
     cpu = f"{m.get('logical_cpus')} vCPU" if m.get("virtualized") else f"{m.get('logical_cpus')} CPU"
     mhz = f" ({float(m['mhz']) / 1000:.1f} GHz)" if m.get("mhz") else ""
-    soft = ", ".join(f"{k} {v[k]}" for k in ("python", "FMPy", "pythonfmu", "libcosimpy", "numpy") if k in v)
+    soft = ", ".join(f"{k} {v[k]}" for k in ("python", "auvtf core", "FMPy", "pythonfmu", "libcosimpy", "numpy")
+                     if k in v)
     how = "`python benchmarks/bench_suite.py" + (" --quick" if s.get("quick") else "") + "`"
     text = (f"Measured by {how} (medians of {s['repeat']} interleaved repeat{'s' if s['repeat'] > 1 else ''}), "
             f"started {s['started']} at commit {s['git']}: {cpu} {m.get('model')}{mhz}"
@@ -114,7 +115,7 @@ def speed_block(doc: Mapping[str, Any], source: str = "latest.json") -> str:
     per = s["controllers"]
     rows = [[name] + [format(per[c][key], fmt) + unit for c in controllers] for name, key, fmt, unit in SPEED_ROWS]
     rows += [[name] + [f"{per[c]['per_step_us'][key]:.0f} us" for c in controllers] for name, key in STEP_ROWS]
-    after = ["Targets of issue 5: " + "; ".join(_target_text(t) for t in s["targets"]) + "."]
+    after = ["Targets of issues 5 and 16: " + "; ".join(_target_text(t) for t in s["targets"]) + "."]
     runs = [x for x in (_compare_text(s.get("compare_paper")), _compare_text(s.get("compare"))) if x]
     if runs:
         after.append("The study: " + "; ".join(runs) + ".")
