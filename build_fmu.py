@@ -351,9 +351,14 @@ def compiled_core(pure: bool = False, root: Path = COMPILED_ROOT,
         stamp = {**key_items, "key": key}
         del stamp["child"]
         (out / _compiled.STAMP_NAME).write_text(json.dumps(stamp, indent=1, sort_keys=True) + "\n")
-        if dest.exists():
-            shutil.rmtree(dest)
-        os.replace(out, dest)
+        try:
+            if dest.exists():
+                shutil.rmtree(dest)
+            os.replace(out, dest)
+        except OSError as exc:              # another build put the same key there meanwhile
+            other = _compiled.read_stamp(dest)
+            if other is None or other.get("key") != key:
+                raise BuildError(f"cannot write the compiled core to {_rel(dest)}: {exc}") from None
     return Core(dest, stamp)
 
 
