@@ -370,7 +370,7 @@ class SampledAttitudeController(ABC):
         next ``checkpoint()`` (the FMU glue holds one at a time).
         """
         if not _COMPILED:
-            return dict(self.__dict__)
+            return self.__dict__.copy()
         twin = self._twin
         if twin is None:
             twin = self._twin = self._new_twin()
