@@ -51,6 +51,13 @@ _CHILD = textwrap.dedent("""
         run = master.simulate(scenario, "proposed", fmu_dir=sys.argv[2])
         out[f"fmu/{number}/proposed"] = digest(run.columns)
         out[f"fmu/{number}/log"] = [r.message for r in run.log if "pure-Python core" in r.message]
+    # the 6-DOF plant (auvtf.plant6dof) and the gravity-tilt roll loop (auvtf.roll), 100 s of them
+    from dataclasses import replace
+    from runner.cosim import scenarios
+    spec6 = scenarios.load("scenario1_6dof")
+    run6 = master.simulate(replace(spec6.scenario, stop_time=100.0), "proposed", spec6.controller_overrides("proposed"),
+                           spec6.plant_overrides(), fmu_dir=sys.argv[2])
+    out["fmu/6dof/proposed"] = digest(run6.columns)
     # checkpoint/rollback (the FMU's all-or-nothing step) on either variant: a rolled-back step replays
     spec = controller_spec("proposed")
     c = spec.model(spec.params())
