@@ -6,8 +6,9 @@ untracked ones git does not ignore) copied over and committed there, so the test
 tests. The commands are read from the README (its top block, then "Using it"), run in order with
 the clone's code (``PYTHONPATH``), shortened where they take ``--stop-time`` (``run``,
 ``compare``), ``readme`` writing into a copy of the README outside the clone (its job is to
-rewrite a tracked file from full-length results). The prebuilt FMUs are copied in first: the
-build finds them up to date when the sources are the checkout's committed ones, else rebuilds.
+rewrite a tracked file from full-length results). The prebuilt FMUs and compiled core are copied in
+first: the build finds them up to date when the sources are the checkout's committed ones, else
+rebuilds.
 
 After each ``compare`` the study's files (``results/`` outside ``results/runs/``) are hashed;
 every later command must leave them as they are (the next ``compare`` replaces them, which is its
@@ -71,9 +72,10 @@ def fresh_clone(dest: Path) -> Path:
     _git(dest, "add", "-A", env=env)
     if subprocess.run(["git", "diff", "--cached", "--quiet"], cwd=dest).returncode:
         _git(dest, "commit", "-q", "-m", "the working tree under test", env=env)
-    built = ROOT / "build" / "fmu"
-    if built.is_dir():
-        shutil.copytree(built, dest / "build" / "fmu")
+    for part in ("fmu", "compiled"):        # the FMUs and the compiled core (reused if current)
+        built = ROOT / "build" / part
+        if built.is_dir():
+            shutil.copytree(built, dest / "build" / part)
     return dest
 
 
