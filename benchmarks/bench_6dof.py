@@ -181,7 +181,8 @@ def report(s: Dict[str, Any], machine: Dict[str, Any]) -> str:
     lines = [f"# 6-DOF plant benchmark ({machine['created_utc']})", "",
              f"Scenario 1, {CONTROLLER}, 8000 steps through the FMUs (fmpy master, Gauss-Seidel); medians of "
              f"{s['repeats']} interleaved repeats; {machine['cpu']}, Python {machine['python']}; commit "
-             f"{machine['commit']}; load average before {s['load_average_before']}, after {s['load_average_after']}.",
+             f"{machine['commit']}; the FMUs' core: {machine.get('fmu_core', 'not recorded')}; load average before "
+             f"{s['load_average_before']}, after {s['load_average_after']}.",
              "", "| measure | attitude plant | 6-DOF plant | ratio (of medians / median of pairs) |",
              "|---|---|---|---|"]
     for label, key, ratio in rows:
@@ -232,12 +233,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         ap.error(f"--repeat must be >= {MIN_REPEAT}")
     with tempfile.TemporaryDirectory(prefix="bench_6dof_") as tmp:
         build_fmu.build_all(out_dir=Path(tmp), log=None)
+        from runner.cosim.fmus import core_variant
+        fmu_core = core_variant(Path(tmp) / "AuvPlant.fmu")
         samples = measure(args.repeat, Path(tmp))
         if not args.no_instructions and shutil.which("valgrind"):
             samples["instructions"] = count_instructions(Path(tmp), args.instructions_time)
     machine = {"created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                "cpu": f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}",
-               "python": platform.python_version(), "platform": platform.platform(), "commit": git_commit()}
+               "python": platform.python_version(), "platform": platform.platform(), "commit": git_commit(),
+               "fmu_core": fmu_core}
     summary = summary_of(samples)
     doc = {"benchmark": "6dof", "machine": machine, "summary": summary, "samples": samples}
     out = Path(args.out)

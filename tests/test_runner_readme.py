@@ -477,7 +477,7 @@ def test_six_dof_speed_block_states_both_times_the_ratio_and_the_verdict():
     assert "| Scenario 1 through the FMUs, 6-DOF plant | 1.350 s |" in text
     assert "| 2.25 / 2.22 | <= 2 (**not met**) |" in text
     assert "539k / 1588k (2.95 x)" in text and "medians of 7 interleaved repeats" in text
-    met = six_dof_speed_block({"summary": {**summary, "target_met": True}})
-    assert "<= 2 (met)" in met
+    met = six_dof_speed_block({"summary": {**summary, "target_met": True}, "machine": {"fmu_core": "pure Python"}})
+    assert "<= 2 (met)" in met and "the FMUs' core: pure Python." in met
     with pytest.raises(UsageError, match="bench_6dof.json: no 'summary'"):
         six_dof_speed_block({})

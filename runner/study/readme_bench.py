@@ -323,9 +323,11 @@ def six_dof_speed_block(doc: Mapping[str, Any], source: str = "bench_6dof.json")
             ["instructions per communication step, attitude / 6-DOF",
              f"{s['attitude_instructions_per_step'] / 1e3:.0f}k / {s['6dof_instructions_per_step'] / 1e3:.0f}k "
              f"({s['ratio_instructions']:.2f} x)", ""]]
+    core = (doc.get("machine") or {}).get("fmu_core")
     return _block(["measure", "measured", "target"], rows,
                   [f"`python benchmarks/bench_6dof.py`, medians of {s.get('repeats', 'n/a')} interleaved repeats, "
-                   f"proposed controller. Load average before / after: {_loads(s.get('load_average_before'))} / "
+                   f"proposed controller" + (f"; the FMUs' core: {core}" if core else "") +
+                   f". Load average before / after: {_loads(s.get('load_average_before'))} / "
                    f"{_loads(s.get('load_average_after'))} (2 CPUs)."])
 
 
