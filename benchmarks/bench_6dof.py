@@ -252,11 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    status = main()
-    # This process has loaded pythonfmu FMUs: run the atexit callbacks (the master removes its
-    # unzipped FMUs there), then skip the C-level exit handlers (as bench_suite.py does).
-    import atexit
-    atexit._run_exitfuncs()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(status)
+    # This process has loaded pythonfmu FMUs: leave through exit_process (the atexit callbacks,
+    # where the master removes its unzipped FMUs, then no C-level exit handlers).
+    from runner.common.process import exit_process
+    exit_process(main())

@@ -35,6 +35,7 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -52,6 +53,15 @@ from auvtf.registry import controller_spec  # noqa: E402
 from auvtf.scenario import paper_scenario  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def git_commit() -> str:
+    """The repository's HEAD (short hash) that a result file records, or 'unknown'."""
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
 
 ERR_MARGIN = 0.15          # CI: win_max <= 2 abs(eps) + ERR_MARGIN
 DIVERGED_SAT_FRACTION = 0.1   # "diverged": saturated more than this fraction of the run

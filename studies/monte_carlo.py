@@ -17,7 +17,6 @@ import argparse
 import json
 import math
 import statistics
-import subprocess
 import sys
 from collections import Counter
 from pathlib import Path
@@ -28,6 +27,7 @@ for _p in (ROOT / "fmu_src", ROOT):
     if str(_p) not in sys.path:
         sys.path.insert(0, str(_p))
 
+from common import git_commit  # noqa: E402
 from runner.campaign.report import wilson  # noqa: E402
 from runner.campaign.store import read_parquet  # noqa: E402
 
@@ -135,14 +135,6 @@ def _kind(message: str) -> str:
     return message.split(" = ")[0] + " bound" if " = " in message and " > " in message else " ".join(message.split()[:6])
 
 
-def commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def summary(directory: Path, note: str, at: str) -> Dict[str, Any]:
     t = read_parquet(directory / "runs.parquet")
     manifest = json.loads((directory / "campaign.json").read_text())
@@ -160,7 +152,7 @@ def summary(directory: Path, note: str, at: str) -> Dict[str, Any]:
     return {"campaign": manifest["campaign"], "source": manifest["source"], "scenario": manifest["scenario"],
             "runs_per_controller": manifest["runs_per_grid_point"], "seed": manifest["seed"],
             "planned": manifest["planned"], "in_table": len(t["key"]), "fmus": manifest["fmus"],
-            "engine": manifest["engine"], "wall_time_s": manifest["wall_time"], "commit": at or commit(), "note": note,
+            "engine": manifest["engine"], "wall_time_s": manifest["wall_time"], "commit": at or git_commit(), "note": note,
             "criterion": "completes, finite metrics, ss_error_max <= 2 abs(eps) + 0.15 rad (last 20 % of the run)",
             "rates": r, "target": {"controller": TARGET[0], "rate": TARGET[1], "met": bool(target_rate >= TARGET[1])},
             "failures": failures(t, controllers, params), "parameters": params,

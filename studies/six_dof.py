@@ -33,8 +33,6 @@ from __future__ import annotations
 import datetime
 import json
 import math
-import os
-import subprocess
 import sys
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence
@@ -47,7 +45,9 @@ for _p in (ROOT / "fmu_src", ROOT):
 import numpy as np  # noqa: E402
 
 from auvtf.registry import CONTROLLERS  # noqa: E402
+from common import git_commit  # noqa: E402
 from runner.common.errors import SimulationError  # noqa: E402
+from runner.common.files import write_files  # noqa: E402
 from runner.cosim import master, scenarios  # noqa: E402
 from runner.study import metrics as M  # noqa: E402
 from runner.study import plots  # noqa: E402
@@ -136,24 +136,6 @@ def targets(entries: Sequence[Mapping[str, Any]]) -> List[Dict[str, Any]]:
     return out
 
 
-def commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def _write(path: Path, text: str) -> None:
-    """``text`` into ``path`` atomically (a temporary file beside it, then os.replace)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def _n(x: Any, digits: int = 3) -> str:
     return "n/a" if x is None else f"{x:.{digits}g}"
 
@@ -224,12 +206,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                       f"saturated {_n(e['time_saturated_s'])} s, {'DIVERGED' if e['diverged'] else 'ok'}, "
                       f"{e['wall_time_s']:.2f} s", flush=True)
     RESULTS.mkdir(parents=True, exist_ok=True)
-    doc = {"study": "six_dof", "generated_by": "python studies/six_dof.py", "commit": commit(),
+    doc = {"study": "six_dof", "generated_by": "python studies/six_dof.py", "commit": git_commit(),
            "finished_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
            "algorithm": "gauss-seidel", "from_s1_s": FROM_S1, "diverged_error_rad": DIVERGED_ERROR,
            "runs": entries, "targets": targets(entries), "figures": figures(tilt_runs)}
-    _write(RESULTS / "six_dof.json", json.dumps(doc, indent=1) + "\n")
-    _write(RESULTS / "six_dof.md", markdown(doc))
+    write_files({RESULTS / "six_dof.json": (json.dumps(doc, indent=1) + "\n").encode(),
+                 RESULTS / "six_dof.md": markdown(doc).encode()})
     for t in doc["targets"]:
         print(f"target {t['scenario']} {t['measure']}: {t['value']} ({'met' if t['met'] else 'NOT MET'})")
     print(f"wrote {RESULTS / 'six_dof.json'}, {RESULTS / 'six_dof.md'}")
