@@ -102,7 +102,17 @@ def _figure_legend(fig: Figure, ax, ncol: int) -> None:
                bbox_to_anchor=(0.5, 0.96))
 
 
-LEGEND_RECT = (0.0, 0.0, 1.0, 0.95)
+def _margins(fig: Figure, top: float, left: float = 0.95, right: float = 0.32, bottom: float = 0.6,
+             wspace: float = 0.2, hspace: float = 0.2) -> None:
+    """Fixed margins (inches; ``wspace``/``hspace`` as fractions of an axes) for ``fig``.
+
+    They were taken from ``fig.tight_layout`` on both scenarios' figures, with a little slack:
+    the labels of these figures hardly change width, and tight_layout measured every tick label
+    of every figure anew (about half of a figure's drawing time).
+    """
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h, top=1.0 - top / h,
+                        wspace=wspace, hspace=hspace)
 
 
 def _setpoint_changes(runs: Runs) -> List[float]:
@@ -150,7 +160,7 @@ def plot_attitude_error_components(runs: Runs, path: PathLike, scenario: str = "
     axes[-1].set_xlabel("time (s)")
     _figure_legend(fig, axes[0], 3)
     fig.suptitle(_title(scenario, r"attitude error components $e = \mathrm{vee}(\log(R_d^\top R))$"))
-    fig.tight_layout(rect=LEGEND_RECT)
+    _margins(fig, top=0.92, hspace=0.13)
     return save_png(fig, path)
 
 
@@ -167,7 +177,7 @@ def plot_error_norm(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     ax.set_ylabel(r"$|e|$ (rad, log scale)")
     ax.legend(loc="upper right", ncol=3, fontsize=9)
     ax.set_title(_title(scenario, "attitude error norm"))
-    fig.tight_layout()
+    _margins(fig, top=0.4)
     return save_png(fig, path)
 
 
@@ -184,7 +194,7 @@ def plot_pointing_error(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     ax.set_ylabel("pointing error (deg, log scale)")
     ax.legend(loc="upper right", ncol=3, fontsize=9)
     ax.set_title(_title(scenario, r"pointing error $\angle(R e_1, R_d e_1)$"))
-    fig.tight_layout()
+    _margins(fig, top=0.4)
     return save_png(fig, path)
 
 
@@ -231,7 +241,7 @@ def plot_torques(runs: Runs, path: PathLike, limit: float, scenario: str = "",
     axes[1, 0].set_ylim(-lim_pad, lim_pad)
     _figure_legend(fig, axes[0, 0], 3)
     fig.suptitle(_title(scenario, rf"applied control torques (dashed: $\pm${limit:g} N m limit)"))
-    fig.tight_layout(rect=LEGEND_RECT)
+    _margins(fig, top=1.02, left=0.8, wspace=0.12, hspace=0.18)
     return save_png(fig, path)
 
 
@@ -262,7 +272,7 @@ def plot_normalized_indicators(normalized: Mapping[str, Mapping[str, float]], pa
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="upper right", fontsize=9)
     ax.set_title(_title(scenario, "normalized indicators (smaller is better)"))
-    fig.tight_layout()
+    _margins(fig, top=0.4, left=0.72, right=0.18, bottom=0.42)
     return save_png(fig, path)
 
 
@@ -284,7 +294,7 @@ def plot_fls_weights(columns: Columns, path: PathLike, scenario: str = "") -> Pa
     _mark_changes(axes[1], M.setpoint_changes(columns))
     axes[-1].set_xlabel("time (s)")
     fig.suptitle(_title(scenario, "IT2-FLS weights of the proposed controller"))
-    fig.tight_layout()
+    _margins(fig, top=0.5, hspace=0.1)
     return save_png(fig, path)
 
 
@@ -301,7 +311,7 @@ def plot_lambda(columns: Columns, path: PathLike, scenario: str = "") -> Path:
     ax.set_ylabel(r"$\lambda$ (1)")
     ax.legend(loc="upper right", fontsize=9)
     ax.set_title(_title(scenario, r"saturation auxiliary state $\lambda$ of the proposed controller"))
-    fig.tight_layout()
+    _margins(fig, top=0.4)
     return save_png(fig, path)
 
 
@@ -331,7 +341,7 @@ def plot_quaternion(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     axes[-1].set_xlabel("time (s)")
     _figure_legend(fig, axes[0], 4)
     fig.suptitle(_title(scenario, "attitude quaternion (scalar first, $q_0 \\geq 0$)"))
-    fig.tight_layout(rect=LEGEND_RECT)
+    _margins(fig, top=0.88, left=1.02, hspace=0.19)
     return save_png(fig, path)
 
 
@@ -362,7 +372,7 @@ def plot_trajectory(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     ax2.grid(True, alpha=0.3)
     ax2.legend(loc="best", fontsize=8)
     fig.suptitle(_title(scenario, "trajectory (NED; z < 0 is above the start point)"))
-    fig.tight_layout()
+    _margins(fig, top=0.68, left=0.16, right=0.16, wspace=0.27)
     return save_png(fig, path)
 
 
@@ -392,7 +402,7 @@ def plot_roll(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     axes[-1].set_xlabel("time (s)")
     _figure_legend(fig, axes[0], 3)
     fig.suptitle(_title(scenario, r"roll: Euler angle $\phi$ and body rate $\omega_x$ of the plant"))
-    fig.tight_layout(rect=LEGEND_RECT)
+    _margins(fig, top=0.84, hspace=0.1)
     return save_png(fig, path)
 
 
