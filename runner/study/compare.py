@@ -279,12 +279,12 @@ def _stop_runs(pool: ProcessPoolExecutor, progress: "mp.Queue[Tuple[int, int, in
     return Interrupted("; ".join(parts))
 
 
-def _plot(args: Tuple[Dict[str, Dict[str, np.ndarray]], Path, str, float, Dict[str, Dict[str, float]]]
-          ) -> Dict[str, Path]:
-    """Worker: every figure of one scenario."""
+def _plot(args: Tuple[Sequence[str], Dict[str, Dict[str, np.ndarray]], Path, str, float,
+                     Optional[Dict[str, Dict[str, float]]]]) -> Dict[str, Path]:
+    """Worker: some figures of one scenario."""
     from . import plots
-    runs, figure_dir, name, limit, normalized = args
-    return plots.plot_scenario(runs, figure_dir, name, limit, normalized)
+    stems, runs, figure_dir, name, limit, normalized = args
+    return plots.plot_figures(stems, runs, figure_dir, name, limit, normalized)
 
 
 def _not_analyzed(out: Path) -> str:
@@ -296,7 +296,7 @@ def _not_analyzed(out: Path) -> str:
 def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenario],
             outcomes: Sequence[RunOutcome], notes: Sequence[str] = (),
             staging: Optional[Path] = None) -> Tuple[Path, Path, Path, Dict[str, Any]]:
-    """Metrics files, figures (one worker task per scenario) and report.md of the finished
+    """Metrics files, figures (worker tasks: two groups per scenario, then its indicators) and report.md of the finished
     runs; returns their paths and the per-scenario results (for printing).
 
     All of them are renamed into place together at the end (``runner.common.files.write_group``,
@@ -309,6 +309,17 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
     staging = staging or out / f".figures.{os.getpid()}.tmp"
     by_scenario, params, coupled = _columns_by_scenario(scenarios, outcomes)
     models = {o.scenario: str(o.parameters.get("plant", {}).get("model", "attitude")) for o in outcomes}
+    from . import plots
+    # The figures drawn from the runs go to the workers first (two groups per scenario, so both
+    # workers stay busy), while this process computes the metrics; the indicators follow those.
+    stems = {name: plots.scenario_stems(runs) for name, runs in by_scenario.items()}
+    tasks: List[Tuple[str, Any]] = []
+    for name, runs in by_scenario.items():
+        for group in plots.FIGURE_GROUPS:
+            todo = [s for s in group if s in stems[name]]
+            if todo:
+                tasks.append((name, pool.submit(_plot, (todo, runs, staging, name, scenarios[name].torque_limit,
+                                                        None))))
     analyzed = {}
     for name, runs in by_scenario.items():
         interrupt.check(_not_analyzed(out))
@@ -316,9 +327,11 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
                                                  plant_model=models.get(name, "attitude"))
     for name, runs in coupled.items():
         analyzed[name].coupling = runs
-    figures = {name: pool.submit(_plot, (runs, staging, name, scenarios[name].torque_limit,
-                                         analyzed[name].normalized))
-               for name, runs in by_scenario.items()}
+    for name in by_scenario:
+        rest = [s for s in stems[name] if not any(s in g for g in plots.FIGURE_GROUPS)]
+        if rest:
+            tasks.append((name, pool.submit(_plot, (rest, {}, staging, name, scenarios[name].torque_limit,
+                                                    analyzed[name].normalized))))
     per_scenario = {n: a.metrics for n, a in analyzed.items()}
     normalized = {n: a.normalized for n, a in analyzed.items()}
     recoveries = fault_recoveries(outcomes)
@@ -329,11 +342,13 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
              "floor": {n: a.floor_ise for n, a in analyzed.items()},
              "coupling": {n: {f"{c}/{k}": m for (c, k), m in a.coupling.items()} for n, a in analyzed.items()},
              **recoveries})
-        for name, future in figures.items():
-            staged = future.result()
-            analyzed[name].figures = {stem: out / "figures" / path.name for stem, path in staged.items()}
-            for stem, path in staged.items():
-                group.move(path, analyzed[name].figures[stem])
+        staged: Dict[str, Dict[str, Path]] = {name: {} for name in by_scenario}
+        for name, future in tasks:
+            staged[name].update(future.result())
+        for name, paths in staged.items():
+            analyzed[name].figures = {stem: out / "figures" / paths[stem].name for stem in stems[name]}
+            for stem in stems[name]:
+                group.move(paths[stem], analyzed[name].figures[stem])
         report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
                                           notes=notes, faults=recoveries)
     return csv_path, json_path, report_path, analyzed

@@ -430,6 +430,68 @@ FREE_ROLL_FIGURES: Dict[str, str] = {
 CAPTIONS: Dict[str, str] = {**FIGURES, **FREE_ROLL_FIGURES}
 
 
+def scenario_stems(runs: Runs, proposed: str = "proposed", free_roll: Optional[bool] = None) -> List[str]:
+    """The file stems of every figure ``plot_scenario`` draws for ``runs``, in order."""
+    stems = ["attitude_error", "error_norm", "pointing_error", "torques", "indicators"]
+    if proposed in runs:
+        stems += ["fls_weights", "lambda"]
+    stems += ["quaternion", "trajectory"]
+    if has_free_roll(runs) if free_roll is None else free_roll:
+        stems.append("roll")
+    return stems
+
+
+#: Two groups of a scenario's figures that take about as long to draw as each other (the
+#: indicators, drawn from the metrics rather than the runs, are in neither): ``compare`` gives
+#: each group to a worker of its own, so both workers stay busy.
+FIGURE_GROUPS: Tuple[Tuple[str, ...], ...] = (
+    ("attitude_error", "error_norm", "pointing_error", "trajectory"),
+    ("torques", "fls_weights", "lambda", "quaternion", "roll"),
+)
+
+
+def plot_figures(stems: Sequence[str], runs: Runs, out_dir: PathLike, scenario: str, limit: float,
+                 normalized: Optional[Mapping[str, Mapping[str, float]]] = None,
+                 proposed: str = "proposed") -> Dict[str, Path]:
+    """The figures ``stems`` of one scenario into ``out_dir`` as ``<scenario>_<stem>.png``; stem -> path.
+
+    ``normalized`` is needed for "indicators" only (default: the normalized ISE/ITSE/CE of ``runs``).
+    """
+    out = Path(out_dir)
+
+    def p(stem: str) -> Path:
+        return out / f"{scenario}_{stem}.png"
+
+    paths: Dict[str, Path] = {}
+    for stem in stems:
+        if stem == "attitude_error":
+            paths[stem] = plot_attitude_error_components(runs, p(stem), scenario)
+        elif stem == "error_norm":
+            paths[stem] = plot_error_norm(runs, p(stem), scenario)
+        elif stem == "pointing_error":
+            paths[stem] = plot_pointing_error(runs, p(stem), scenario)
+        elif stem == "torques":
+            paths[stem] = plot_torques(runs, p(stem), limit, scenario)
+        elif stem == "indicators":
+            if normalized is None:
+                raw = {c: M.compute_metrics(cols, limit).as_dict() for c, cols in runs.items()}
+                normalized = M.normalize(raw, M.PAPER_INDICATORS)
+            paths[stem] = plot_normalized_indicators(normalized, p(stem), scenario)
+        elif stem == "fls_weights":
+            paths[stem] = plot_fls_weights(runs[proposed], p(stem), scenario)
+        elif stem == "lambda":
+            paths[stem] = plot_lambda(runs[proposed], p(stem), scenario)
+        elif stem == "quaternion":
+            paths[stem] = plot_quaternion(runs, p(stem), scenario)
+        elif stem == "trajectory":
+            paths[stem] = plot_trajectory(runs, p(stem), scenario)
+        elif stem == "roll":
+            paths[stem] = plot_roll(runs, p(stem), scenario)
+        else:
+            raise ValueError(f"no figure {stem!r}; known: {', '.join(CAPTIONS)}")
+    return paths
+
+
 def plot_scenario(runs: Runs, out_dir: PathLike, scenario: str, limit: float,
                   normalized: Optional[Mapping[str, Mapping[str, float]]] = None,
                   proposed: str = "proposed", free_roll: Optional[bool] = None) -> Dict[str, Path]:
@@ -439,26 +501,5 @@ def plot_scenario(runs: Runs, out_dir: PathLike, scenario: str, limit: float,
     own figures (FLS weights, lambda) are drawn only if ``runs`` has it; the roll figure
     (``FREE_ROLL_FIGURES``) only with ``free_roll`` (default: ``has_free_roll(runs)``).
     """
-    out = Path(out_dir)
-    if normalized is None:
-        raw = {c: M.compute_metrics(cols, limit).as_dict() for c, cols in runs.items()}
-        normalized = M.normalize(raw, M.PAPER_INDICATORS)
-
-    def p(stem: str) -> Path:
-        return out / f"{scenario}_{stem}.png"
-
-    paths: Dict[str, Path] = {
-        "attitude_error": plot_attitude_error_components(runs, p("attitude_error"), scenario),
-        "error_norm": plot_error_norm(runs, p("error_norm"), scenario),
-        "pointing_error": plot_pointing_error(runs, p("pointing_error"), scenario),
-        "torques": plot_torques(runs, p("torques"), limit, scenario),
-        "indicators": plot_normalized_indicators(normalized, p("indicators"), scenario),
-    }
-    if proposed in runs:
-        paths["fls_weights"] = plot_fls_weights(runs[proposed], p("fls_weights"), scenario)
-        paths["lambda"] = plot_lambda(runs[proposed], p("lambda"), scenario)
-    paths["quaternion"] = plot_quaternion(runs, p("quaternion"), scenario)
-    paths["trajectory"] = plot_trajectory(runs, p("trajectory"), scenario)
-    if has_free_roll(runs) if free_roll is None else free_roll:
-        paths["roll"] = plot_roll(runs, p("roll"), scenario)
-    return paths
+    return plot_figures(scenario_stems(runs, proposed, free_roll), runs, out_dir, scenario, limit,
+                        normalized, proposed)
