@@ -6,7 +6,9 @@ One command measures, for Scenario 1 with each controller: the in-process closed
 co-simulation (Gauss-Seidel and Jacobi), the same FMUs under libcosim, the FMI call floor (the
 real master over trivial FMUs with the same variables), the per-step cost of every FMU call and
 of the master itself, the peak memory of one run, the growth with simulated time (1x, 4x, 16x)
-and the end-to-end commands a user types (``python -m runner run scenario1``, ``compare``). It
+and the end-to-end commands a user types (``python -m runner run scenario1``, ``compare``); and,
+interleaved with Scenario 1's whole runs, the proposed controller through the FMUs on Scenario 1
+with the 6-DOF plant and on the 0.01 s ``_fine`` scenarios (``OTHER_SCENARIOS``). It
 prints one markdown report and writes it atomically to ``benchmarks/results/latest.md`` (the raw
 samples to ``latest.json`` beside it, with their ``summary``: the headline numbers the README's
 speed table is generated from by ``python -m runner readme``; both files are committed).
@@ -289,6 +291,25 @@ def sample_fmpy(sc: Any, controller: str, fmu_dir: Path, algorithm: str = "gauss
     r, wall, cpu = _timed(lambda: master.simulate(sc, controller, None, None, algorithm, clock, fmu_dir))
     return {"wall": r.wall_time, "loop": r.loop_time, "outer": wall, "cpu": cpu, "loop_cpu": clock.cpu(),
             "late_over_early": clock.late_over_early(), "steps": r.steps}
+
+
+#: The other scenarios the table shows through the FMUs (issue 16): Scenario 1 on the 6-DOF plant and
+#: the 0.01 s ``_fine`` scenarios, each timed with the proposed controller.
+OTHER_SCENARIOS = ("scenario1_6dof", "scenario1_fine", "scenario2_fine")
+OTHER_CONTROLLER = "proposed"
+
+
+def sample_scenario_file(name: str, fmu_dir: Path, controller: str = OTHER_CONTROLLER) -> Dict[str, Any]:
+    """One bundled scenario file through the FMUs (fmpy, Gauss-Seidel), loaded and with its
+    parameter overrides and faults as ``python -m runner run NAME`` uses them."""
+    from runner.cosim import master, scenarios
+    spec = scenarios.load(name)
+    clock = LoopClock()
+    r, wall, cpu = _timed(lambda: master.simulate(spec.scenario, controller, spec.controller_overrides(controller),
+                                                  spec.plant_overrides(), "gauss-seidel", clock, fmu_dir,
+                                                  spec.faults))
+    return {"wall": r.wall_time, "loop": r.loop_time, "outer": wall, "cpu": cpu, "steps": r.steps,
+            "step_s": spec.scenario.step, "plant": str(spec.plant_overrides().get("model", "attitude"))}
 
 
 def sample_libcosim(sc: Any, controller: str, fmu_dir: Path) -> Dict[str, float]:
@@ -841,10 +862,16 @@ class Suite:
             for mode in ("inproc", "fmpy", "floor"):
                 modes[mode](c)
         out: Dict[str, Dict[str, List[Dict[str, float]]]] = {c: {m: [] for m in modes} for c in self.controllers}
+        for name in OTHER_SCENARIOS:   # warm-up of the other scenarios' plant variants
+            sample_scenario_file(name, real)
+        other: Dict[str, List[Dict[str, Any]]] = {name: [] for name in OTHER_SCENARIOS}
+        self.data["other_scenarios"] = other
         for r in range(self.repeat):    # interleaved, so a burst of load hits every mode alike
             for c in self.controllers:
                 for mode, fn in modes.items():
                     out[c][mode].append(fn(c))
+            for name in OTHER_SCENARIOS:
+                other[name].append(sample_scenario_file(name, real))
             log(f"  repeat {r + 1}/{self.repeat} done")
         return out
 
@@ -974,6 +1001,7 @@ class Report:
                          "other_cpus": d["cpu"]["other_cpus"], "busy": self.busy()},
                 "controllers": {c: self.controller_summary(c) for c in self.C},
                 "compare": self.compare_summary("compare"), "compare_paper": self.compare_summary("compare_paper"),
+                "other_scenarios": self.other_summary(),
                 "peak_memory_mb": d["memory"]["fmpy"]["maxrss_kib"] * 1024 / 1e6,
                 "linearity": {f: lin[f] / lin["1"] for f in lin if f != "1"},
                 "spread": self.largest_spread(), "targets": self.target_values()}
@@ -993,6 +1021,17 @@ class Report:
                     "glue": (parts["glue inside the plant doStep"] + parts["glue inside the controller doStep"]) * 1e6,
                     "get_set": parts["fmi2Get/SetReal (4 calls)"] * 1e6,
                     "master": parts["master's own Python"] * 1e6}}
+
+    def other_summary(self) -> Optional[Dict[str, Dict[str, Any]]]:
+        """Medians of the other scenarios through the FMUs (None in files written before they were
+        measured): name -> controller, steps, step, plant, fmus_s (``RunResult.wall_time``), loop_s."""
+        other = self.d.get("other_scenarios")
+        if not other:
+            return None
+        return {name: {"controller": OTHER_CONTROLLER, "steps": xs[0]["steps"], "step_s": xs[0]["step_s"],
+                       "plant": xs[0]["plant"], "fmus_s": med([x["wall"] for x in xs]),
+                       "loop_s": med([x["loop"] for x in xs])}
+                for name, xs in other.items() if xs}
 
     def compare_summary(self, key: str) -> Optional[Dict[str, Any]]:
         """Medians of one ``compare`` measurement (None if it did not run)."""
@@ -1159,6 +1198,13 @@ class Report:
         L.append(_row("... the same in CPU time",
                       [f"{self.fmi_adds(c, 'loop_cpu') / mw(c, 'floor', 'loop_cpu'):.2f}" for c in C]))
         L.append(_row("libcosim wall / fmpy wall", [f"{mw(c, 'libcosim') / mw(c, 'fmpy'):.2f}" for c in C]))
+        other = self.d.get("other_scenarios") or {}
+        for name in OTHER_SCENARIOS:
+            xs = other.get(name) or []
+            what = (f"{name} through the FMUs, {OTHER_CONTROLLER} ({xs[0]['steps']} steps of {xs[0]['step_s']:g} s, "
+                    f"{xs[0]['plant']} plant): wall" if xs else f"{name} through the FMUs, {OTHER_CONTROLLER}: wall")
+            L.append(_row(what, [spread([x["wall"] for x in xs]) if xs and c == OTHER_CONTROLLER
+                                 else ("n/a" if not xs else "-") for c in C]))
         e2e = self.d["e2e"]
         L.append(_row(f"`python -m runner run scenario1` end to end (process, median of {self.few})",
                       [spread([x["wall"] for x in e2e[c]]) for c in C]))

@@ -208,6 +208,33 @@ def test_speed_block_has_the_table_the_targets_and_the_machine():
     assert "1.20 CPUs" in busy and "**measured under load**" in busy
 
 
+def test_speed_block_has_the_6dof_and_fine_scenarios_in_the_proposed_column():
+    other = {"scenario1_6dof": {"controller": "proposed", "steps": 8000, "step_s": 0.1, "plant": "6dof",
+                                "fmus_s": 0.612, "loop_s": 0.6},
+             "scenario1_fine": {"controller": "proposed", "steps": 80000, "step_s": 0.01, "plant": "attitude",
+                                "fmus_s": 2.345, "loop_s": 2.3},
+             "scenario2_fine": {"controller": "proposed", "steps": 100000, "step_s": 0.01, "plant": "attitude",
+                                "fmus_s": 3.004, "loop_s": 3.0}}
+    t = readme_bench.speed_block(_summary(other_scenarios=other))
+    assert _cells(t, "Scenario 1 on the 6-DOF plant (`scenario1_6dof`), through the FMUs, 8000 steps")[1:] == \
+        ["0.61 s", "-"]
+    assert _cells(t, "Scenario 1 with 0.01 s steps (`scenario1_fine`), through the FMUs, 80000 steps")[1:] == \
+        ["2.35 s", "-"]
+    assert _cells(t, "Scenario 2 with 0.01 s steps (`scenario2_fine`), through the FMUs, 100000 steps")[1:] == \
+        ["3.00 s", "-"]
+    # in the same table as Scenario 1's rows, before the per-step rows
+    lines = t.splitlines()
+    at = [i for i, line in enumerate(lines) if line.startswith("|")]
+    assert at == list(range(at[0], at[-1] + 1))
+    assert lines.index(next(x for x in lines if "scenario2_fine" in x)) < \
+        lines.index(next(x for x in lines if x.startswith("| per step through the FMUs")))
+    # a file written before these were measured (no key, or null): n/a
+    for old in (_summary(), _summary(other_scenarios=None)):
+        t = readme_bench.speed_block(old)
+        assert _cells(t, "Scenario 1 on the 6-DOF plant (`scenario1_6dof`), through the FMUs")[1:] == ["n/a", "n/a"]
+        assert _cells(t, "Scenario 2 with 0.01 s steps (`scenario2_fine`), through the FMUs")[1:] == ["n/a", "n/a"]
+
+
 def test_speed_block_of_a_file_without_summary_is_a_usage_error():
     with pytest.raises(UsageError, match="no 'summary'"):
         readme_bench.speed_block({"runs": {}}, "old.json")

@@ -58,6 +58,30 @@ SPEED_ROWS = (
     ("fmpy faster than libcosim by", "libcosim_over_fmpy", ".1f", " x"),
     ("`python -m runner run scenario1` end to end", "end_to_end_s", ".2f", " s"),
 )
+#: The other scenarios timed through the FMUs (``summary["other_scenarios"]``, proposed controller
+#: only): (label, scenario name).
+OTHER_ROWS = (
+    ("Scenario 1 on the 6-DOF plant (`scenario1_6dof`), through the FMUs", "scenario1_6dof"),
+    ("Scenario 1 with 0.01 s steps (`scenario1_fine`), through the FMUs", "scenario1_fine"),
+    ("Scenario 2 with 0.01 s steps (`scenario2_fine`), through the FMUs", "scenario2_fine"),
+)
+
+
+def _other_rows(s: Mapping[str, Any], controllers: Sequence[str]) -> List[List[str]]:
+    """One row per ``OTHER_ROWS`` scenario: its time in its controller's column, '-' in the others;
+    'n/a' everywhere if the file has no such measurement (written before issue 16's)."""
+    other = s.get("other_scenarios") or {}
+    rows = []
+    for name, key in OTHER_ROWS:
+        o = other.get(key)
+        if not o:
+            rows.append([name] + ["n/a" for _ in controllers])
+            continue
+        rows.append([f"{name}, {o['steps']} steps"]
+                    + [f"{o['fmus_s']:.2f} s" if c == o["controller"] else "-" for c in controllers])
+    return rows
+
+
 #: The per-step rows (loop CPU time per communication step, microseconds).
 STEP_ROWS = (
     ("per step through the FMUs (stepping loop, CPU time)", "total"),
@@ -114,6 +138,7 @@ def speed_block(doc: Mapping[str, Any], source: str = "latest.json") -> str:
     controllers = list(s["controllers"])
     per = s["controllers"]
     rows = [[name] + [format(per[c][key], fmt) + unit for c in controllers] for name, key, fmt, unit in SPEED_ROWS]
+    rows += _other_rows(s, controllers)
     rows += [[name] + [f"{per[c]['per_step_us'][key]:.0f} us" for c in controllers] for name, key in STEP_ROWS]
     after = ["Targets of issues 5 and 16: " + "; ".join(_target_text(t) for t in s["targets"]) + "."]
     runs = [x for x in (_compare_text(s.get("compare_paper")), _compare_text(s.get("compare"))) if x]
