@@ -309,13 +309,13 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
     staging = staging or out / f".figures.{os.getpid()}.tmp"
     by_scenario, params, coupled = _columns_by_scenario(scenarios, outcomes)
     models = {o.scenario: str(o.parameters.get("plant", {}).get("model", "attitude")) for o in outcomes}
-    from . import plots
+    from . import figure_names
     # The figures drawn from the runs go to the workers first (two groups per scenario, so both
     # workers stay busy), while this process computes the metrics; the indicators follow those.
-    stems = {name: plots.scenario_stems(runs) for name, runs in by_scenario.items()}
+    stems = {name: figure_names.scenario_stems(runs) for name, runs in by_scenario.items()}
     tasks: List[Tuple[str, Any]] = []
     for name, runs in by_scenario.items():
-        for group in plots.FIGURE_GROUPS:
+        for group in figure_names.FIGURE_GROUPS:
             todo = [s for s in group if s in stems[name]]
             if todo:
                 tasks.append((name, pool.submit(_plot, (todo, runs, staging, name, scenarios[name].torque_limit,
@@ -328,7 +328,7 @@ def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenar
     for name, runs in coupled.items():
         analyzed[name].coupling = runs
     for name in by_scenario:
-        rest = [s for s in stems[name] if not any(s in g for g in plots.FIGURE_GROUPS)]
+        rest = [s for s in stems[name] if not any(s in g for g in figure_names.FIGURE_GROUPS)]
         if rest:
             tasks.append((name, pool.submit(_plot, (rest, {}, staging, name, scenarios[name].torque_limit,
                                                     analyzed[name].normalized))))

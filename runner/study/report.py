@@ -414,7 +414,7 @@ def _faults_section(faults: Optional[Mapping[str, Any]]) -> List[str]:
 
 
 def _scenario_section(scen: ScenarioResult, base: Path) -> List[str]:
-    from .plots import CAPTIONS
+    from .figure_names import CAPTIONS
     out = [f"## {scen.name}", "", f"{scen.description} (stop time {scen.stop_time:g} s, step "
            f"{scen.step:g} s, torque limit +-{scen.torque_limit:g} N m).", ""]
     out += ["### Indicators (raw)", ""]
