@@ -862,8 +862,8 @@ class Suite:
             for mode in ("inproc", "fmpy", "floor"):
                 modes[mode](c)
         out: Dict[str, Dict[str, List[Dict[str, float]]]] = {c: {m: [] for m in modes} for c in self.controllers}
-        for name in OTHER_SCENARIOS:   # warm-up of the other scenarios' plant variants
-            sample_scenario_file(name, real)
+        sample_scenario_file("scenario1_6dof", real)   # warm-up of the 6-DOF plant (the _fine ones use
+                                                       # the FMUs warmed up above)
         other: Dict[str, List[Dict[str, Any]]] = {name: [] for name in OTHER_SCENARIOS}
         self.data["other_scenarios"] = other
         for r in range(self.repeat):    # interleaved, so a burst of load hits every mode alike
