@@ -328,8 +328,14 @@ def stepper(params: PlantParams) -> Stepper:
     else:
         rates = rate_function(params)
         rk4 = lambda y, tau, h, n: rk4_steps(rates, y, tau, h, n)  # noqa: E731
-    max_step = params.max_internal_step
+    return held_torque_stepper(rk4, params.max_internal_step)
 
+
+def held_torque_stepper(rk4: Callable[[Sequence[float], Vec3, float, int], Tuple[float, ...]],
+                        max_step: float) -> Stepper:
+    """``step(y, h, tau_control, tau_disturbance)``: the torques (roll disturbance; pitch and yaw
+    control plus disturbance) held over h, integrated by ``rk4(y, tau, h / n, n)`` in n equal
+    sub-steps of at most ``max_step`` (both plant models)."""
     def step(y: Sequence[float], h: float, tau_control: Tuple[float, float],
              tau_disturbance: Vec3) -> Tuple[float, ...]:
         tau = (tau_disturbance[0], tau_control[0] + tau_disturbance[1], tau_control[1] + tau_disturbance[2])

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple, Sequence, Tuple
 
 from . import so3
-from .plant import PlantParams, contract_values, internal_steps
+from .plant import PlantParams, Stepper, contract_values, held_torque_stepper, internal_steps
 from .signals import NONNEGATIVE, POSITIVE, Bounds, check_finite, check_range, param, reduce_fields
 from .so3 import Mat3, Vec3
 
@@ -398,22 +398,10 @@ def six_dof_rk4(params: PlantParams, six: SixDofParams) -> Kernel:
     return steps
 
 
-Stepper = Callable[[Sequence[float], float, Tuple[float, float], Vec3], Tuple[float, ...]]
-
-
 def stepper(params: PlantParams, six: SixDofParams) -> Stepper:
     """The communication step ``step(y, h, tau_control, tau_disturbance)`` of the 13-vector, as
     ``auvtf.plant.stepper``: equal RK4 sub-steps of at most ``max_internal_step``."""
-    rk4 = six_dof_rk4(params, six)
-    max_step = six.max_internal_step_6dof
-
-    def step(y: Sequence[float], h: float, tau_control: Tuple[float, float],
-             tau_disturbance: Vec3) -> Tuple[float, ...]:
-        tau = (tau_disturbance[0], tau_control[0] + tau_disturbance[1], tau_control[1] + tau_disturbance[2])
-        n = internal_steps(h, max_step)
-        return rk4(y, tau, h / n, n)
-
-    return step
+    return held_torque_stepper(six_dof_rk4(params, six), six.max_internal_step_6dof)
 
 
 class Remus100SixDof:
