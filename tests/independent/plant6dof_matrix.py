@@ -29,14 +29,11 @@ from typing import Callable, Dict, List, Sequence, Tuple
 import numpy as np
 from scipy.integrate import solve_ivp
 
+# The quaternion kinematics are the attitude model's reference's (also independent of the core).
+from .plant_matrix import quaternion_rate_matrix, rotation, skew
+
 G = 9.81
 E3 = np.array([0.0, 0.0, 1.0])
-
-
-def skew(v: Sequence[float]) -> np.ndarray:
-    """S(v): S(v) w = v x w."""
-    x, y, z = v
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 @dataclass(frozen=True)
@@ -155,23 +152,6 @@ def restoring(c: Coefficients, rot: np.ndarray) -> np.ndarray:
     f_b = -(weight + c.buoyancy_excess) * rot.T @ E3
     r_g = np.array([0.0, 0.0, c.z_g])
     return -np.concatenate([f_g + f_b, np.cross(r_g, f_g)])
-
-
-def rotation(quat: Sequence[float]) -> np.ndarray:
-    """R = (q0^2 - qv.qv) I + 2 qv qv^T + 2 q0 S(qv), normalized, scalar first."""
-    q = np.asarray(quat, dtype=float)
-    q = q / np.linalg.norm(q)
-    q0, qv = q[0], q[1:]
-    return (q0 * q0 - qv @ qv) * np.eye(3) + 2.0 * np.outer(qv, qv) + 2.0 * q0 * skew(qv)
-
-
-def quaternion_rate_matrix(w: np.ndarray) -> np.ndarray:
-    """Omega(omega) with q_dot = 1/2 Omega(omega) q = 1/2 q (x) (0, omega)."""
-    m = np.zeros((4, 4))
-    m[0, 1:] = -w
-    m[1:, 0] = w
-    m[1:, 1:] = -skew(w)
-    return m
 
 
 def kinetic_energy(c: Coefficients, nu: np.ndarray) -> float:
