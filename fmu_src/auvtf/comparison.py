@@ -36,11 +36,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar, Tuple
+from typing import ClassVar, Tuple
 
 from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .plant import PlantParams, hydro_moments
-from .signals import NONNEGATIVE, POSITIVE, Signal, Vec2, param, reduce_fields
+from .signals import NONNEGATIVE, POSITIVE, Signal, Vec2, param
 from .so3 import Mat3, Vec3
 from .transverse import quaternion_signal
 
@@ -63,10 +63,6 @@ def _b_e_transpose_v(jac: Mat3, v: Vec3) -> Vec2:
 class Comparison1Params(SharedControllerParams):
     """Gains of Comparison 1: docs/controller.md, "Comparison 1", retuned by the same gain study as
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
-
-    def __reduce__(self) -> Tuple[Any, ...]:
-        return reduce_fields(self)
-
 
     K1_rates: float = param(0.84, "1/s", "kinematic gain on v_R, rate components (K1[0,0], K1[1,1])", bounds=POSITIVE)
     K1_alpha: float = param(1.12, "1/s", "kinematic gain on v_R, alpha component (K1[2,2])", bounds=POSITIVE)
@@ -126,10 +122,6 @@ class QuatTransverseController(SampledAttitudeController):
 class Comparison2Params(SharedControllerParams):
     """Gains of Comparison 2: docs/controller.md, "Comparison 2", retuned by the same gain study as
     the proposed controller (studies/); the shared parameters are ``SharedControllerParams``'."""
-
-    def __reduce__(self) -> Tuple[Any, ...]:
-        return reduce_fields(self)
-
 
     K1_rates: float = param(0.294, "1/s", "kinematic gain on v_R, rate components", bounds=POSITIVE)
     K1_alpha: float = param(0.392, "1/s", "kinematic gain on v_R, alpha component", bounds=POSITIVE)

@@ -28,11 +28,11 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import dataclass
-from typing import Any, ClassVar, Tuple
+from typing import ClassVar, Tuple
 
 from .controller import SampledAttitudeController, SharedControllerParams, held_rate_step, validate_controller_params
 from .it2fls import EULER_PARTITION, GRAVITY_PARTITION, INPUT_SETS, IntervalType2Fls
-from .signals import NONNEGATIVE, POSITIVE, Bounds, Signal, Vec2, check_range, param, reduce_fields
+from .signals import NONNEGATIVE, POSITIVE, Bounds, Signal, Vec2, check_range, param
 from .so3 import Mat3, Vec3, euler_zyx
 from .transverse import rho_signal
 
@@ -44,11 +44,9 @@ class ProposedParams(SharedControllerParams):
     """Gains of the proposed controller (defaults: the project's final gain table).
 
     Chosen by ``studies/gain_sweep.py`` (see studies/README.md); the shared parameters (eps and
-    its sign rule, alpha, J0, the delay predictor) are ``SharedControllerParams``'.
+    its sign rule, alpha, J0, the delay predictor) are ``SharedControllerParams``'; so is its
+    ``__reduce__``.
     """
-
-    def __reduce__(self) -> Tuple[Any, ...]:
-        return reduce_fields(self)
 
     k1: float = param(0.7, "1/s", "kinematic gain: rho decays as exp(-k1 t)", bounds=POSITIVE)
     k3: float = param(84.0, "N.m.s", "rate-error feedback gain k3 (times I)",
