@@ -286,7 +286,8 @@ class SampledAttitudeController(ABC):
         p, q, r = omega
         r_law, p_law, reference_rate = r_e, p, None
         if self._roll is not None:
-            r_law, p_law, reference_rate = self._steer_roll(self._roll, r_e, measured_rotation,
+            r_measured = r_e if measured_rotation is rotation else so3.matmul_tn(self._r_d, measured_rotation)
+            r_law, p_law, reference_rate = self._steer_roll(self._roll, r_e, r_measured, measured_rotation[2][0],
                                                             self.measured_omega[0], h)
         u, self.rho, self.jac = self._kinematic_command(r_law, self.alpha, p_law, self.rho, reference_rate)
         omega_c = (u[0], u[1])
@@ -312,13 +313,14 @@ class SampledAttitudeController(ABC):
         self.t_prev = t
         return self.tau_cmd
 
-    def _steer_roll(self, roll: RollTiltLoop, r_e: Mat3, rotation: Mat3, p: float,
+    def _steer_roll(self, roll: RollTiltLoop, r_e: Mat3, r_measured: Mat3, r31: float, p: float,
                     h: float) -> Tuple[Mat3, float, Vec3]:
         """The gravity-tilt roll loop (``auvtf.roll``): the error the law steers, the roll rate it
         sees (none: roll is this loop's) and its reference rate (the tilt's). The loop acts on the
-        measured rotation and roll rate, not on the delay predictor's (its nominal model locks roll)."""
-        phi_e = twist_angle(so3.matmul_tn(self._r_d, rotation))
-        self.roll_state, gamma_dot = roll.step(self.roll_state, h, phi_e, p, rotation[2][0])
+        measured attitude error ``r_measured``, R31 and roll rate, not on the delay predictor's
+        (its nominal model locks roll); ``r_e`` is the error the law acts on."""
+        phi_e = twist_angle(r_measured)
+        self.roll_state, gamma_dot = roll.step(self.roll_state, h, phi_e, p, r31)
         return steered_error(r_e, phi_e, self.roll_state[1]), 0.0, (0.0, 0.0, gamma_dot)
 
     def _choose_eps_sign(self, theta_d: float, rotation: Mat3) -> None:
