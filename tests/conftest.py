@@ -7,7 +7,9 @@ here): the tests test the source, and some replace its functions. Processes the 
 """
 
 import os
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -24,6 +26,11 @@ if _mode is None:
 else:
     os.environ["AUVTF_CORE"] = _mode
 
+# The actuator floors the tests compute (runner.study.floor_cache) go to a cache of this session,
+# shared with the processes it starts, not to the user's: every session starts without entries.
+_CACHE = tempfile.mkdtemp(prefix="auvtf-test-cache-")
+os.environ["AUVTF_CACHE_DIR"] = _CACHE
+
 
 def pytest_sessionstart(session):
     """Bring build/fmu up to date once (incremental): the FMU tests run the current sources."""
@@ -37,6 +44,7 @@ _EXIT_STATUS = [0]
 
 def pytest_sessionfinish(session, exitstatus):
     _EXIT_STATUS[0] = int(exitstatus)
+    shutil.rmtree(_CACHE, ignore_errors=True)
 
 
 def pytest_unconfigure(config):

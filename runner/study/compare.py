@@ -1,8 +1,9 @@
 """The main job: the paper's study (Sec. 4), both scenarios x all three controllers, through FMUs.
 
 ``python -m runner compare [--out DIR]`` runs every (scenario, controller) co-simulation in
-parallel worker processes (one per core), writes each run's CSV/JSON, then computes the
-metrics, the figures and ``report.md`` in the parent. A single progress line on stderr counts
+parallel worker processes (one per core) and writes each run's CSV/JSON. The same workers
+compute the actuator floors (``runner.study.floor_cache``) and draw a scenario's figures as soon
+as its runs are in (``Analysis``); the parent computes the metrics and writes ``report.md``. A single progress line on stderr counts
 the simulated steps of all runs together. Besides the study it runs every controller under the
 Jacobi couplings (``COUPLINGS``) and through the fault scenario ``FAULT_SCENARIO`` (Gauss-Seidel;
 only the recovery of its runs enters metrics.json and the report, ``fault_recoveries``).
@@ -23,7 +24,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -163,8 +164,10 @@ def _context() -> Any:
 
 
 def run_study(pool: ProcessPoolExecutor, progress: "mp.Queue[Tuple[int, int, int]]",
-              tasks: Sequence[RunTask], show_progress: bool) -> List[RunOutcome]:
-    """Run the tasks on the pool's workers, with one combined progress line.
+              tasks: Sequence[RunTask], show_progress: bool,
+              finished: Optional[Callable[[RunOutcome], None]] = None) -> List[RunOutcome]:
+    """Run the tasks on the pool's workers, with one combined progress line; ``finished`` is
+    called with each outcome as it arrives (``compare`` submits a scenario's figures from it).
 
     Interrupted (``runner.common.interrupt``; or a worker reports one): the runs not started are
     cancelled, the running ones are told to stop (SIGINT) and keep their rows, and an
@@ -198,6 +201,8 @@ def run_study(pool: ProcessPoolExecutor, progress: "mp.Queue[Tuple[int, int, int
                 raise
             done[task.index] = total[task.index]
             outcomes.append(outcome)
+            if finished is not None:
+                finished(outcome)
         _drain(progress, done, 0.05 if pending else 0.0)
         line.show(_progress_line(done, total, len(outcomes), len(tasks)))
     line.close()
@@ -287,71 +292,113 @@ def _plot(args: Tuple[Sequence[str], Dict[str, Dict[str, np.ndarray]], Path, str
     return plots.plot_figures(stems, runs, figure_dir, name, limit, normalized)
 
 
+def _floors(scenarios: Sequence[Scenario]) -> Dict[str, Any]:
+    """Worker: the actuator floors of ``scenarios`` (attitude plant), by name; one task for all
+    of them, so that one worker imports scipy."""
+    from .report import scenario_floor
+    return {sc.name: scenario_floor(sc) for sc in scenarios}
+
+
 def _not_analyzed(out: Path) -> str:
     """The message of an interrupt once every run has finished, before the study's files are in place."""
     return (f"interrupted after all runs had finished (their files are in {out}); "
             "no metrics, figures or report written")
 
 
-def analyze(pool: ProcessPoolExecutor, out: Path, scenarios: Mapping[str, Scenario],
-            outcomes: Sequence[RunOutcome], notes: Sequence[str] = (),
-            staging: Optional[Path] = None) -> Tuple[Path, Path, Path, Dict[str, Any]]:
-    """Metrics files, figures (worker tasks: two groups per scenario, then its indicators) and report.md of the finished
-    runs; returns their paths and the per-scenario results (for printing).
+class Analysis:
+    """The study's metrics, figures and report, started while the runs still go on.
 
-    All of them are renamed into place together at the end (``runner.common.files.write_group``,
-    after ``runner.common.interrupt.commit``); the workers draw the figures into ``staging``
-    (default: a hidden directory in ``out``), from where they are moved to ``out/figures``.
-    An interrupt before that leaves none of them (and removes ``staging``'s content).
+    On creation it submits the actuator floors (``runner.study.floor``, which depend on the
+    scenarios only) to the pool, behind the runs; ``run_finished`` submits a scenario's figures
+    (two groups of ``figure_names.FIGURE_GROUPS``, one per worker) as soon as its last study run
+    is in; ``finish`` computes the metrics meanwhile, then the indicator figures, and writes
+    everything (``analyze``'s files). The workers draw into ``staging``.
     """
-    from . import metrics, report
 
-    staging = staging or out / f".figures.{os.getpid()}.tmp"
-    by_scenario, params, coupled = _columns_by_scenario(scenarios, outcomes)
-    models = {o.scenario: str(o.parameters.get("plant", {}).get("model", "attitude")) for o in outcomes}
-    from . import figure_names
-    # The figures drawn from the runs go to the workers first (two groups per scenario, so both
-    # workers stay busy), while this process computes the metrics; the indicators follow those.
-    stems = {name: figure_names.scenario_stems(runs) for name, runs in by_scenario.items()}
-    tasks: List[Tuple[str, Any]] = []
-    for name, runs in by_scenario.items():
+    def __init__(self, pool: ProcessPoolExecutor, scenarios: Mapping[str, Scenario],
+                 tasks: Sequence[RunTask], staging: Path) -> None:
+        from .report import scenario_floor
+        self.pool, self.scenarios, self.staging = pool, scenarios, staging
+        study = [t for t in tasks if not t.coupling and not t.faults]
+        self.order = {name: [t.controller for t in study if t.scenario.name == name] for name in scenarios}
+        self.expected = {name: len(controllers) for name, controllers in self.order.items()}
+        self.models = {t.scenario.name: str(t.plant_params.get("model", "attitude")) for t in study}
+        self.arrived: Dict[str, Dict[str, Dict[str, np.ndarray]]] = {name: {} for name in scenarios}
+        self.figure_tasks: List[Tuple[str, Any]] = []
+        self.stems: Dict[str, List[str]] = {}
+        # Scenarios on another plant have no floor (the reason costs nothing: no task, no scipy).
+        self.floors: Dict[str, Any] = {n: scenario_floor(sc, self.models[n]) for n, sc in scenarios.items()
+                                       if self.models.get(n, "attitude") != "attitude"}
+        todo = [sc for n, sc in scenarios.items() if n not in self.floors and self.expected[n]]
+        self.floor_task = pool.submit(_floors, todo) if todo else None
+
+    def run_finished(self, outcome: RunOutcome) -> None:
+        """Keep a study run's columns; the scenario's last one submits its figures."""
+        from . import figure_names
+        if outcome.coupling or outcome.faults is not None:
+            return
+        runs = self.arrived[outcome.scenario]
+        runs[outcome.controller] = {name: outcome.data[:, i] for i, name in enumerate(outcome.names)}
+        name = outcome.scenario
+        if len(runs) < self.expected[name]:
+            return
+        runs = {c: runs[c] for c in self.order[name]}           # the report's order, not arrival's
+        self.stems[name] = figure_names.scenario_stems(runs)
         for group in figure_names.FIGURE_GROUPS:
-            todo = [s for s in group if s in stems[name]]
+            todo = [s for s in group if s in self.stems[name]]
             if todo:
-                tasks.append((name, pool.submit(_plot, (todo, runs, staging, name, scenarios[name].torque_limit,
-                                                        None))))
-    analyzed = {}
-    for name, runs in by_scenario.items():
-        interrupt.check(_not_analyzed(out))
-        analyzed[name] = report.analyze_scenario(scenarios[name], runs, None, params[name], command_lag=0,
-                                                 plant_model=models.get(name, "attitude"))
-    for name, runs in coupled.items():
-        analyzed[name].coupling = runs
-    for name in by_scenario:
-        rest = [s for s in stems[name] if not any(s in g for g in figure_names.FIGURE_GROUPS)]
-        if rest:
-            tasks.append((name, pool.submit(_plot, (rest, {}, staging, name, scenarios[name].torque_limit,
-                                                    analyzed[name].normalized))))
-    per_scenario = {n: a.metrics for n, a in analyzed.items()}
-    normalized = {n: a.normalized for n, a in analyzed.items()}
-    recoveries = fault_recoveries(outcomes)
-    with write_group(before_commit=lambda: interrupt.commit(_not_analyzed(out))) as group:
-        csv_path, json_path = metrics.write_metrics_files(
-            out, per_scenario, normalized,
-            {"runs": [str(o.csv_path) for o in outcomes if not o.coupling and o.faults is None],
-             "floor": {n: a.floor_ise for n, a in analyzed.items()},
-             "coupling": {n: {f"{c}/{k}": m for (c, k), m in a.coupling.items()} for n, a in analyzed.items()},
-             **recoveries})
-        staged: Dict[str, Dict[str, Path]] = {name: {} for name in by_scenario}
-        for name, future in tasks:
-            staged[name].update(future.result())
-        for name, paths in staged.items():
-            analyzed[name].figures = {stem: out / "figures" / paths[stem].name for stem in stems[name]}
-            for stem in stems[name]:
-                group.move(paths[stem], analyzed[name].figures[stem])
-        report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
-                                          notes=notes, faults=recoveries)
-    return csv_path, json_path, report_path, analyzed
+                self.figure_tasks.append((name, self.pool.submit(
+                    _plot, (todo, runs, self.staging, name, self.scenarios[name].torque_limit, None))))
+
+    def finish(self, out: Path, outcomes: Sequence[RunOutcome], notes: Sequence[str] = ()
+               ) -> Tuple[Path, Path, Path, Dict[str, Any]]:
+        """Metrics files, the indicator figures and report.md of the finished runs; their paths
+        and the per-scenario results (for printing).
+
+        All of them are renamed into place together at the end (``runner.common.files.write_group``,
+        after ``runner.common.interrupt.commit``), the figures from ``staging`` to ``out/figures``.
+        An interrupt before that leaves none of them.
+        """
+        from . import figure_names, metrics, report
+
+        by_scenario, params, coupled = _columns_by_scenario(self.scenarios, outcomes)
+        if self.floor_task is not None:
+            self.floors.update(self.floor_task.result())
+        analyzed = {}
+        for name, runs in by_scenario.items():
+            interrupt.check(_not_analyzed(out))
+            analyzed[name] = report.analyze_scenario(self.scenarios[name], runs, None, params[name], command_lag=0,
+                                                     plant_model=self.models.get(name, "attitude"),
+                                                     floor=self.floors.get(name))
+        for name, runs in coupled.items():
+            analyzed[name].coupling = runs
+        tasks = list(self.figure_tasks)
+        for name in by_scenario:
+            rest = [s for s in self.stems[name] if not any(s in g for g in figure_names.FIGURE_GROUPS)]
+            if rest:
+                tasks.append((name, self.pool.submit(_plot, (rest, {}, self.staging, name,
+                                                             self.scenarios[name].torque_limit,
+                                                             analyzed[name].normalized))))
+        per_scenario = {n: a.metrics for n, a in analyzed.items()}
+        normalized = {n: a.normalized for n, a in analyzed.items()}
+        recoveries = fault_recoveries(outcomes)
+        with write_group(before_commit=lambda: interrupt.commit(_not_analyzed(out))) as group:
+            csv_path, json_path = metrics.write_metrics_files(
+                out, per_scenario, normalized,
+                {"runs": [str(o.csv_path) for o in outcomes if not o.coupling and o.faults is None],
+                 "floor": {n: a.floor_ise for n, a in analyzed.items()},
+                 "coupling": {n: {f"{c}/{k}": m for (c, k), m in a.coupling.items()} for n, a in analyzed.items()},
+                 **recoveries})
+            staged: Dict[str, Dict[str, Path]] = {name: {} for name in by_scenario}
+            for name, future in tasks:
+                staged[name].update(future.result())
+            for name, paths in staged.items():
+                analyzed[name].figures = {stem: out / "figures" / paths[stem].name for stem in self.stems[name]}
+                for stem in self.stems[name]:
+                    group.move(paths[stem], analyzed[name].figures[stem])
+            report_path = report.write_report(out, list(analyzed.values()), report.check_claims(analyzed),
+                                              notes=notes, faults=recoveries)
+        return csv_path, json_path, report_path, analyzed
 
 
 def fault_recoveries(outcomes: Sequence[RunOutcome]) -> Dict[str, Any]:
@@ -481,14 +528,17 @@ def compare(out: Path, scenario_specs: Sequence[Any], controllers: Sequence[str]
         with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx, initializer=_init_worker,
                                  initargs=(progress,)) as pool:
             try:
-                outcomes = run_study(pool, progress, tasks, show_progress)
+                analysis = Analysis(pool, scenarios, tasks, staging)
+                outcomes = run_study(pool, progress, tasks, show_progress, analysis.run_finished)
                 runs_time = time.perf_counter() - t0
                 interrupt.event("analyzing")
                 interrupt.check(_not_analyzed(out))
-                csv_path, json_path, report_path, analyzed = analyze(pool, out, scenarios, outcomes, notes,
-                                                                     staging)
+                csv_path, json_path, report_path, analyzed = analysis.finish(out, outcomes, notes)
             except KeyboardInterrupt:                # a second Ctrl-C: do not wait for the workers
                 _kill_workers(pool)
+                raise
+            except BaseException:                    # no figure or floor still queued is wanted now
+                pool.shutdown(wait=True, cancel_futures=True)
                 raise
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)   # the workers are done: nothing writes there now

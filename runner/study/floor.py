@@ -81,7 +81,6 @@ from functools import lru_cache
 from typing import Any, List, Optional, Sequence, Tuple
 
 import numpy as np
-from scipy.optimize import brentq, minimize
 
 from auvtf.plant import PlantParams, internal_steps
 from auvtf.scenario import Scenario
@@ -350,6 +349,7 @@ def _bang_bang(m: _Pitch, x0: Tuple[float, float], target: float, limit: float
         hi *= 2.0
         if hi > t_max:
             raise ValueError("target not reachable by a bang-bang manoeuvre")
+    from scipy.optimize import brentq        # here, not at the top: see _solve_window
     ts = brentq(miss, 0.0, hi, xtol=1e-7)
     return ts, stop_angle(ts)[1]
 
@@ -635,6 +635,9 @@ def _solve_window(m: _Pitch, free_start: bool, x0: Tuple[float, float], u0: np.n
         z0 = np.concatenate([z0, x])
         bounds += [(None, None), (None if qb is None else -qb, qb)]
     c0, _ = fun(z0)
+    # Imported here: importing scipy.optimize takes ~0.4 s, and a floor read from the cache
+    # (runner.study.floor_cache) needs only this module's classes.
+    from scipy.optimize import minimize
     res = minimize(fun, z0, jac=True, method="L-BFGS-B", bounds=bounds,
                    options={"maxiter": 20, "ftol": 1e-15, "gtol": 1e-10, "maxcor": 30})
     z = np.clip(res.x, -1.0, 1.0) if not free_start else np.concatenate([np.clip(res.x[:n], -1.0, 1.0), res.x[n:]])

@@ -40,6 +40,11 @@ FIGSIZE = (10.0, 6.0)
 DPI = 120
 #: Points per drawn line at most (the figure is ~1200 px wide).
 MAX_POINTS = 4000
+#: Height of an axes title (axes fraction, plus matplotlib's pad): given, so that matplotlib
+#: does not measure every tick label to place it (a tenth of a figure's drawing time); where no
+#: tick labels sit above an axes this is where it would place it. The 3-D axes keep the
+#: automatic place.
+TITLE_Y = 1.0
 #: Length (s) of the zoom windows on the transients (start and each setpoint change).
 ZOOM_SECONDS = 30.0
 
@@ -178,7 +183,7 @@ def plot_error_norm(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     ax.set_xlabel("time (s)")
     ax.set_ylabel(r"$|e|$ (rad, log scale)")
     ax.legend(loc="upper right", ncol=3, fontsize=9)
-    ax.set_title(_title(scenario, "attitude error norm"))
+    ax.set_title(_title(scenario, "attitude error norm"), y=TITLE_Y)
     _margins(fig, top=0.4)
     return save_png(fig, path)
 
@@ -195,7 +200,7 @@ def plot_pointing_error(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     ax.set_xlabel("time (s)")
     ax.set_ylabel("pointing error (deg, log scale)")
     ax.legend(loc="upper right", ncol=3, fontsize=9)
-    ax.set_title(_title(scenario, r"pointing error $\angle(R e_1, R_d e_1)$"))
+    ax.set_title(_title(scenario, r"pointing error $\angle(R e_1, R_d e_1)$"), y=TITLE_Y)
     _margins(fig, top=0.4)
     return save_png(fig, path)
 
@@ -235,7 +240,7 @@ def plot_torques(runs: Runs, path: PathLike, limit: float, scenario: str = "",
             if row == 1:
                 ax.set_xlabel("time (s)")
             if row == 0:
-                ax.set_title("whole run" if col == 0 else f"zoom {a:.4g}-{b:.4g} s", fontsize=10)
+                ax.set_title("whole run" if col == 0 else f"zoom {a:.4g}-{b:.4g} s", fontsize=10, y=TITLE_Y)
             if col > 1:
                 _mark_changes(ax, _setpoint_changes(runs))
     lim_pad = 1.15 * limit
@@ -273,7 +278,7 @@ def plot_normalized_indicators(normalized: Mapping[str, Mapping[str, float]], pa
     ax.set_ylim(0.0, min(1.0, top + 0.12))
     ax.grid(True, axis="y", alpha=0.3)
     ax.legend(loc="upper right", fontsize=9)
-    ax.set_title(_title(scenario, "normalized indicators (smaller is better)"))
+    ax.set_title(_title(scenario, "normalized indicators (smaller is better)"), y=TITLE_Y)
     _margins(fig, top=0.4, left=0.72, right=0.18, bottom=0.42)
     return save_png(fig, path)
 
@@ -312,7 +317,7 @@ def plot_lambda(columns: Columns, path: PathLike, scenario: str = "") -> Path:
     ax.set_xlabel("time (s)")
     ax.set_ylabel(r"$\lambda$ (1)")
     ax.legend(loc="upper right", fontsize=9)
-    ax.set_title(_title(scenario, r"saturation auxiliary state $\lambda$ of the proposed controller"))
+    ax.set_title(_title(scenario, r"saturation auxiliary state $\lambda$ of the proposed controller"), y=TITLE_Y)
     _margins(fig, top=0.4)
     return save_png(fig, path)
 
@@ -370,7 +375,7 @@ def plot_trajectory(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     ax2.invert_yaxis()
     ax2.set_xlabel("x north (m)")
     ax2.set_ylabel("z (m, NED: positive down; axis drawn downward)")
-    ax2.set_title("vertical plane x-z (dots: end points)", fontsize=10)
+    ax2.set_title("vertical plane x-z (dots: end points)", fontsize=10, y=TITLE_Y)
     ax2.grid(True, alpha=0.3)
     ax2.legend(loc="best", fontsize=8)
     fig.suptitle(_title(scenario, "trajectory (NED; z < 0 is above the start point)"))

@@ -74,14 +74,16 @@ def parameters_used(controller: str, overrides: Optional[Mapping[str, Any]] = No
 def analyze_scenario(scenario: Scenario, runs: Mapping[str, M.ColumnSource],
                      figure_dir: Optional[PathLike] = None,
                      parameters: Optional[Mapping[str, Mapping[str, Any]]] = None,
-                     command_lag: Optional[int] = None, plant_model: str = "attitude") -> ScenarioResult:
+                     command_lag: Optional[int] = None, plant_model: str = "attitude",
+                     floor: Any = None) -> ScenarioResult:
     """Metrics, normalized indicators and (if ``figure_dir``) figures of one scenario's runs.
 
     ``runs`` maps controller -> columns or result CSV path; ``parameters`` maps controller ->
     the parameter values the run used (e.g. the ``parameters.controller`` of its JSON); missing
     controllers get their defaults. ``command_lag`` (rows from a command to its applied torque)
     is inferred from the columns if None. ``plant_model`` is the plant the runs used (the actuator
-    floor exists for the attitude plant only).
+    floor exists for the attitude plant only); ``floor`` is the scenario's ``scenario_floor``
+    if it was computed elsewhere (``compare`` has a worker compute it during the runs).
     """
     cols = {c: M.load_columns(src) for c, src in runs.items()}
     raw = {c: M.compute_metrics(v, scenario.torque_limit, command_lag).as_dict() for c, v in cols.items()}
@@ -93,18 +95,19 @@ def analyze_scenario(scenario: Scenario, runs: Mapping[str, M.ColumnSource],
     params = {c: dict(parameters[c]) if parameters and c in parameters else parameters_used(c)
               for c in cols if c in CONTROLLERS}
     return ScenarioResult(scenario.name, scenario.description, scenario.torque_limit, scenario.stop_time,
-                          scenario.step, raw, normalized, figures, params, scenario_floor(scenario, plant_model))
+                          scenario.step, raw, normalized, figures, params,
+                          scenario_floor(scenario, plant_model) if floor is None else floor)
 
 
 def scenario_floor(scenario: Scenario, plant_model: str = "attitude") -> Any:
     """The scenario's actuator floor (``runner.study.floor``), or why it has none (a scenario that is
     not a pitch-only manoeuvre, or a plant other than the attitude plant); the report says which."""
-    from .floor import actuator_floor
-    if plant_model != "attitude":
+    if plant_model != "attitude":                # without importing the floor's optimizer (scipy)
         return (f"no actuator floor: it is computed on the attitude plant (the paper's), and this "
                 f"scenario runs the {plant_model} plant")
+    from .floor_cache import cached_floor
     try:
-        return actuator_floor(scenario)
+        return cached_floor(scenario)
     except ValueError as exc:
         return f"no actuator floor: {exc}"
 
