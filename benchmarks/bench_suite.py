@@ -39,7 +39,7 @@ import time
 from ctypes import CFUNCTYPE, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
 
 HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
@@ -411,6 +411,17 @@ _COMPARE_LINE = re.compile(r"^(\d+) runs \((\d+) steps[^)]*\) in ([\d.]+) s on (
                            re.M)
 
 
+def compare_command(sample: Mapping[str, Any]) -> str:
+    """The command line of a ``compare`` sample (or summary)."""
+    return " ".join(["python -m runner compare", *sample.get("args", [])])
+
+
+def cache_note(sample: Mapping[str, Any]) -> str:
+    """What the floor cache held for a ``compare`` sample: " (floor cache warm)", or "" if unknown."""
+    state = CACHE_STATES.get(sample.get("cache") or "")
+    return "" if state is None else f" ({state})"
+
+
 def sample_e2e(controller: str, fmu_dir: Path, out: Path) -> Dict[str, Any]:
     """One ``python -m runner run scenario1``. A process that printed its whole summary (the
     results are written by then) but then died at interpreter exit is a valid timing sample:
@@ -443,14 +454,23 @@ def sample_imports() -> Dict[str, Any]:
 COMPARE_PAPER = ("--no-couplings", "--no-faults")
 
 
-def sample_compare(fmu_dir: Path, out: Path, args: Sequence[str] = ()) -> Dict[str, Any]:
-    """One ``python -m runner compare [args]`` process, its wall time split by its summary line."""
+#: What the floor cache (runner.study.floor_cache) holds when a ``compare`` sample starts.
+CACHE_STATES = {"warm": "floor cache warm", "empty": "first run: floor cache empty"}
+
+
+def sample_compare(fmu_dir: Path, out: Path, cache: Path, args: Sequence[str] = ()) -> Dict[str, Any]:
+    """One ``python -m runner compare [args]`` process, its wall time split by its summary line.
+
+    ``cache`` is its floor cache (``AUVTF_CACHE_DIR``): the sample is "empty" if it holds no
+    floor yet (the process computes them), else "warm" (every later compare on a machine)."""
     shutil.rmtree(out, ignore_errors=True)
+    state = "warm" if any(cache.glob("floors/*.json")) else "empty"
     res = _checked(run_child([sys.executable, "-m", "runner", "compare", "--out", str(out), "--no-progress",
-                              "--fmu-dir", str(fmu_dir), *args]), "runner compare")
+                              "--fmu-dir", str(fmu_dir), *args], env={**os.environ, "AUVTF_CACHE_DIR": str(cache)}),
+                   "runner compare")
     m = _COMPARE_LINE.search(res["stdout"])
     d: Dict[str, Any] = {"wall": res["wall"], "maxrss_kib": res["maxrss_kib"], "cpu": res["cpu"],
-                         "rebuilt": "built " in res["stdout"] + res["stderr"], "args": list(args)}
+                         "rebuilt": "built " in res["stdout"] + res["stderr"], "args": list(args), "cache": state}
     if m:
         d.update(runs=int(m.group(1)), steps=int(m.group(2)), runs_time=float(m.group(3)),
                  processes=int(m.group(4)), total=float(m.group(5)))
@@ -835,12 +855,10 @@ class Suite:
             self.data["linearity"] = self.section("linearity", lambda: self.linearity(sc, real))
             self.data["e2e"] = self.section("end to end", lambda: self.end_to_end(real, tmp / "e2e"))
             if not args.no_compare:
-                self.data["compare_paper"] = self.section(
-                    "compare (paper's 6 runs)", lambda: [retrying(lambda: sample_compare(real, tmp / "compare",
-                                                                                         COMPARE_PAPER))
-                                                         for _ in range(self.few)])
+                cold, warm = self.section("compare (paper's 6 runs)", lambda: self.compare_paper(real, tmp))
+                self.data["compare_paper"], self.data["compare_paper_cold"] = warm, cold
                 self.data["compare"] = self.section(
-                    "compare", lambda: [retrying(lambda: sample_compare(real, tmp / "compare"))
+                    "compare", lambda: [retrying(lambda: sample_compare(real, tmp / "compare", tmp / "cache-0"))
                                         for _ in range(self.few)])
         self.data["load_end"] = loadavg()
         self.data["cpu"] = CpuMeter.between(meter0, CpuMeter.snapshot())
@@ -889,6 +907,18 @@ class Suite:
             for f in factors:
                 out[str(f)].append(sample_fmpy(replace(sc, stop_time=sc.stop_time * f), "proposed", real))
         return out
+
+    def compare_paper(self, fmu_dir: Path, tmp: Path) -> Tuple[List[Dict[str, Any]], List[Dict[str, Any]]]:
+        """The paper's 6 runs, interleaved: a first compare on an empty floor cache, then one on
+        the cache it filled; (the empty-cache samples, the warm ones)."""
+        cold: List[Dict[str, Any]] = []
+        warm: List[Dict[str, Any]] = []
+        for i in range(self.repeat):                 # the target's measurement: every repeat
+            cache = tmp / f"cache-{i}"
+            shutil.rmtree(cache, ignore_errors=True)
+            cold.append(retrying(lambda: sample_compare(fmu_dir, tmp / "compare", cache, COMPARE_PAPER)))
+            warm.append(retrying(lambda: sample_compare(fmu_dir, tmp / "compare", cache, COMPARE_PAPER)))
+        return cold, warm
 
     def end_to_end(self, real: Path, out: Path) -> Dict[str, Any]:
         d: Dict[str, Any] = {"imports": [retrying(sample_imports) for _ in range(self.few)]}
@@ -1001,6 +1031,7 @@ class Report:
                          "other_cpus": d["cpu"]["other_cpus"], "busy": self.busy()},
                 "controllers": {c: self.controller_summary(c) for c in self.C},
                 "compare": self.compare_summary("compare"), "compare_paper": self.compare_summary("compare_paper"),
+                "compare_paper_cold": self.compare_summary("compare_paper_cold"),
                 "other_scenarios": self.other_summary(),
                 "peak_memory_mb": d["memory"]["fmpy"]["maxrss_kib"] * 1024 / 1e6,
                 "linearity": {f: lin[f] / lin["1"] for f in lin if f != "1"},
@@ -1040,7 +1071,7 @@ class Report:
             return None
         out: Dict[str, Any] = {"wall_s": med([x["wall"] for x in cm]), "samples": len(cm),
                                "maxrss_mb": med([x["maxrss_kib"] for x in cm]) * 1024 / 1e6,
-                               "args": cm[0].get("args", [])}
+                               "args": cm[0].get("args", []), "cache": cm[0].get("cache")}
         if all("runs_time" in x for x in cm):
             out.update(runs=cm[0]["runs"], steps=cm[0]["steps"], processes=cm[0]["processes"],
                        runs_s=med([x["runs_time"] for x in cm]), analysis_s=med([x["analysis"] for x in cm]))
@@ -1074,10 +1105,11 @@ class Report:
                           {c: self.fmi_adds(c) / mw(c, "floor", "loop") for c in C}))
         out.append(target("fmpy faster than libcosim by", ">=", TARGET_LIBCOSIM_RATIO, "x",
                           {c: mw(c, "libcosim") / mw(c, "fmpy") for c in C}))
-        cm = self.compare_summary("compare_paper") or self.compare_summary("compare")
-        if cm:
-            out.append(target("`" + " ".join(["python -m runner compare", *cm["args"]]) + "`", "<=",
-                              TARGET_COMPARE, "s", {"compare": cm["wall_s"]}))
+        for cm in ([self.compare_summary("compare_paper"), self.compare_summary("compare_paper_cold")]
+                   if self.d.get("compare_paper") else [self.compare_summary("compare")]):
+            if cm:
+                out.append(target(f"`{compare_command(cm)}`{cache_note(cm)}", "<=", TARGET_COMPARE, "s",
+                                  {"compare": cm["wall_s"]}))
         out.append(target("peak memory of one run", "<=", TARGET_PEAK_BYTES / 1e6, "MB",
                           {"fmpy": self.d["memory"]["fmpy"]["maxrss_kib"] * 1024 / 1e6}))
         lin = self.per_step_loop()
@@ -1146,13 +1178,18 @@ class Report:
                      f"| {ratio:.2f} x (stepping only: {mw(c, 'libcosim', 'loop') / mw(c, 'fmpy', 'loop'):.2f} x; "
                      f"stepping CPU time: {mw(c, 'libcosim', 'loop_cpu') / mw(c, 'fmpy', 'loop_cpu'):.2f} x) "
                      f"| {verdict(ratio >= TARGET_LIBCOSIM_RATIO)} |")
-        for key in ("compare_paper", "compare"):
+        for key in ("compare_paper", "compare_paper_cold", "compare"):
             cm = self.compare_summary(key)
-            if cm:
-                runs = f"{cm['runs']} runs" if "runs" in cm else "runs"
-                cmd = " ".join(["python -m runner compare", *cm["args"]])
-                L.append(f"| `{cmd}` ({runs}) <= {TARGET_COMPARE:g} s | {cm['wall_s']:.1f} s (median of "
-                         f"{cm['samples']}) | {verdict(cm['wall_s'] <= TARGET_COMPARE)} |")
+            if not cm:
+                continue
+            runs = f"{cm['runs']} runs" if "runs" in cm else "runs"
+            measured = f"{cm['wall_s']:.1f} s (median of {cm['samples']})"
+            if key == "compare" and d.get("compare_paper"):     # the target is the paper's 6 runs'
+                L.append(f"| `{compare_command(cm)}` ({runs}){cache_note(cm)}: no target of its own "
+                         f"| {measured} | - |")
+            else:
+                L.append(f"| `{compare_command(cm)}` ({runs}){cache_note(cm)} <= {TARGET_COMPARE:g} s "
+                         f"| {measured} | {verdict(cm['wall_s'] <= TARGET_COMPARE)} |")
         mem = d["memory"]["fmpy"]["maxrss_kib"] * 1024
         L.append(f"| peak memory of one run <= 200 MB | {mem / 1e6:.0f} MB peak RSS "
                  f"(fmpy, proposed, child process) | {verdict(mem <= TARGET_PEAK_BYTES)} |")
@@ -1359,15 +1396,14 @@ class Report:
 
     def compare(self) -> List[str]:
         """Both ``python -m runner compare`` measurements (if they ran)."""
-        return self.compare_section("compare_paper") + self.compare_section("compare")
+        return sum((self.compare_section(k) for k in ("compare_paper", "compare_paper_cold", "compare")), [])
 
     def compare_section(self, key: str) -> List[str]:
         """One ``compare`` measurement: its wall time split by its summary line."""
         cm = self.d.get(key)
         if not cm:
             return []
-        cmd = " ".join(["python -m runner compare", *cm[0].get("args", [])])
-        L = [f"## `{cmd}` (median of {len(cm)})", ""]
+        L = [f"## `{compare_command(cm[0])}`{cache_note(cm[0])} (median of {len(cm)})", ""]
         if all("runs_time" in x for x in cm):
             w, rt, an, su = (med([x[k] for x in cm]) for k in ("wall", "runs_time", "analysis", "startup"))
             L += ["| part | seconds | share |", "|---|---|---|",

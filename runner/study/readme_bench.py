@@ -125,7 +125,8 @@ def _compare_text(c: Optional[Mapping[str, Any]]) -> Optional[str]:
     if not c:
         return None
     cmd = " ".join(["python -m runner compare", *c.get("args", [])])
-    text = f"`{cmd}` {c['wall_s']:.1f} s"
+    cache = {"warm": " with the floor cache warm", "empty": " as the first run (floor cache empty)"}
+    text = f"`{cmd}`{cache.get(c.get('cache') or '', '')} {c['wall_s']:.1f} s"
     if "runs" in c:
         text += (f" ({c['runs']} runs, {c['steps']} steps: the runs {c['runs_s']:.1f} s on {c['processes']} "
                  f"processes, metrics, figures and report {c['analysis_s']:.1f} s, the rest start-up)")
@@ -141,7 +142,7 @@ def speed_block(doc: Mapping[str, Any], source: str = "latest.json") -> str:
     rows += _other_rows(s, controllers)
     rows += [[name] + [f"{per[c]['per_step_us'][key]:.0f} us" for c in controllers] for name, key in STEP_ROWS]
     after = ["Targets of issues 5 and 16: " + "; ".join(_target_text(t) for t in s["targets"]) + "."]
-    runs = [x for x in (_compare_text(s.get("compare_paper")), _compare_text(s.get("compare"))) if x]
+    runs = [x for x in (_compare_text(s.get(k)) for k in ("compare_paper", "compare_paper_cold", "compare")) if x]
     if runs:
         after.append("The study: " + "; ".join(runs) + ".")
     if s.get("spread") is not None:
