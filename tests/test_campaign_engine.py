@@ -30,6 +30,7 @@ import pytest
 from runner.campaign import plan as PL
 from runner.campaign import spec as S
 from runner.campaign import store as ST
+from runner.campaign.cluster import HEARTBEAT_S, slow_heartbeats
 from runner.campaign.engine import TRACE_ENV, Engine
 from runner.campaign.session import task_of
 from runner.cosim import master
@@ -162,6 +163,39 @@ def test_the_default_cluster_listens_on_loopback_only_and_gets_the_fmus_as_bytes
     assert len(outcomes) == 1 and outcomes[0]["status"] == "ok"
     assert outcomes[0]["fmu_dir"] == str(cache / digest)
     assert outcomes[0]["metrics"] == _in_process_metrics(run)
+
+
+def test_the_default_cluster_keeps_its_workers_event_loops_quiet():
+    """What a task shares its worker's GIL with (runner.campaign.cluster): no profiler, the loop's
+    diagnostics at 1 s / 10 s, and a heartbeat every HEARTBEAT_S (Dask: every 0.5 s) once the
+    scheduler's first reply has set it."""
+    def _worker_settings(dask_worker) -> dict:      # local: shipped by value, not by module name
+        pcs = dask_worker.periodic_callbacks
+        return {"profile": "profile" in pcs or "profile-cycle" in pcs,
+                **{name: pcs[name].callback_time for name in ("heartbeat", "tick", "monitor", "memory_monitor")}}
+
+    with Engine.local(1) as engine:
+        deadline = time.monotonic() + 20.0
+        while True:
+            settings = list(engine.client.run(_worker_settings).values())[0]
+            if settings["heartbeat"] == 1000 * HEARTBEAT_S or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+    assert settings == {"profile": False, "heartbeat": 1000 * HEARTBEAT_S, "tick": 1000, "monitor": 10000,
+                        "memory_monitor": 1000}
+
+
+def test_slow_heartbeats_replaces_the_schedulers_interval_once(monkeypatch):
+    import distributed.scheduler as scheduler
+    dask_interval = scheduler.heartbeat_interval
+    monkeypatch.setattr(scheduler, "heartbeat_interval", dask_interval)     # restored afterwards
+    assert slow_heartbeats(5.0) and slow_heartbeats(5.0)
+    assert scheduler.heartbeat_interval.__closure__ is not None
+    assert [scheduler.heartbeat_interval(n) for n in (1, 10, 49, 2000)] == \
+        [5.0, 5.0, 5.0, dask_interval(2000)] and dask_interval(2000) > 5.0
+    assert scheduler.heartbeat_interval(1) != dask_interval(1)
+    monkeypatch.delattr(scheduler, "heartbeat_interval")
+    assert not slow_heartbeats(5.0)
 
 
 def test_a_worker_killed_in_the_middle_of_a_run_loses_nothing_and_counts_each_run_once(tmp_path, monkeypatch):

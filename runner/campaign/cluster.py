@@ -2,9 +2,9 @@
 
 It starts ``LocalCluster(n_workers=N, threads_per_worker=1, processes=True, host="127.0.0.1",
 dashboard_address="127.0.0.1:0")`` (its workers without Dask's statistical profiler,
-``QUIET_WORKERS``), writes one JSON line with the scheduler's address to stdout,
-and keeps the cluster until its stdin reaches end of file (the campaign closed the pipe, or
-died), then closes it and exits.
+``QUIET_WORKERS``, and with a heartbeat every ``HEARTBEAT_S``), writes one JSON line with the
+scheduler's address to stdout, and keeps the cluster until its stdin reaches end of file (the
+campaign closed the pipe, or died), then closes it and exits.
 
 Why a process of its own, in its own session (``Engine.local`` starts it so): a terminal's Ctrl-C
 goes to the whole foreground process group; worker processes in it would each die with a
@@ -29,12 +29,38 @@ from typing import NoReturn, Optional, Sequence
 #: the running task's stack every 10 ms), and the event loop's periodic diagnostics at 1 s and 10 s
 #: instead of 20 ms (the tick that detects a blocked loop), 100 ms (the memory monitor, which still
 #: pauses or spills within a second) and 500 ms (the system monitor, feeding the dashboard only).
-#: Measured with benchmarks/bench_campaign.py's pairs: a run in such a worker takes about 3 %
-#: longer than in a plain process, with Dask's defaults about 11 % longer.
+#: Measured with benchmarks/bench_campaign.py's pairs: a run in such a worker (with HEARTBEAT_S)
+#: takes 1-3 % longer than in a plain process, with Dask's defaults about 11 % longer.
 QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.admin.system-monitor.interval": "10s",
                  "distributed.worker.memory.monitor-interval": "1s"}
+
+
+#: Seconds between a worker's heartbeats to the local cluster's scheduler (Dask: 0.5 s up to 10
+#: workers). A heartbeat gathers and sends the worker's metrics for the dashboard and the memory
+#: manager, about 1 ms of the worker's event loop each time, taken from the running task.
+#: Nothing here depends on it: a worker that dies closes its connection (the scheduler notices at
+#: once), and the scheduler's time-to-live for a silent worker is 5 minutes.
+HEARTBEAT_S = 5.0
+
+
+def slow_heartbeats(seconds: float = HEARTBEAT_S) -> bool:
+    """Have this process's scheduler ask its workers for a heartbeat every ``seconds`` (or less
+    often, where Dask would). Dask has no setting for it: the interval is the scheduler module's
+    ``heartbeat_interval(n_workers)``, replaced here. False (nothing changed) if a Dask version
+    has no such function."""
+    import distributed.scheduler as scheduler
+    dask_interval = getattr(scheduler, "heartbeat_interval", None)
+    if not callable(dask_interval) or getattr(dask_interval, "auvtf", False):
+        return bool(getattr(dask_interval, "auvtf", False))
+
+    def interval(n: int) -> float:
+        return max(seconds, dask_interval(n))
+
+    interval.auvtf = True                                  # type: ignore[attr-defined]
+    scheduler.heartbeat_interval = interval
+    return True
 
 
 def main(argv: Optional[Sequence[str]] = None) -> NoReturn:
@@ -45,6 +71,7 @@ def main(argv: Optional[Sequence[str]] = None) -> NoReturn:
     from distributed import LocalCluster
     logging.getLogger("distributed").setLevel(logging.CRITICAL)
     dask.config.set(QUIET_WORKERS)
+    slow_heartbeats()
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
     sys.stdout.write(json.dumps({"scheduler": cluster.scheduler_address, "pid": os.getpid()}) + "\n")
