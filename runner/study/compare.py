@@ -3,8 +3,8 @@
 ``python -m runner compare [--out DIR]`` runs every (scenario, controller) co-simulation in
 parallel worker processes (one per core) and writes each run's CSV/JSON. The same workers
 compute the actuator floors (``runner.study.floor_cache``) and draw a scenario's figures as soon
-as its runs are in (``Analysis``); the parent computes the metrics and writes ``report.md``. A single progress line on stderr counts
-the simulated steps of all runs together. Besides the study it runs every controller under the
+as its runs are in (``Analysis``); the parent computes the metrics and writes ``report.md``. A
+single progress line on stderr counts the simulated steps of all runs together. Besides the study it runs every controller under the
 Jacobi couplings (``COUPLINGS``) and through the fault scenario ``FAULT_SCENARIO`` (Gauss-Seidel;
 only the recovery of its runs enters metrics.json and the report, ``fault_recoveries``).
 
@@ -308,11 +308,12 @@ def _not_analyzed(out: Path) -> str:
 class Analysis:
     """The study's metrics, figures and report, started while the runs still go on.
 
-    On creation it submits the actuator floors (``runner.study.floor``, which depend on the
-    scenarios only) to the pool, behind the runs; ``run_finished`` submits a scenario's figures
+    On creation it submits the actuator floors (``runner.study.floor_cache``; they depend on the
+    scenarios only) to the pool, ahead of the runs: one worker computes them (or reads them from
+    the cache) while the other starts the runs. ``run_finished`` submits a scenario's figures
     (two groups of ``figure_names.FIGURE_GROUPS``, one per worker) as soon as its last study run
-    is in; ``finish`` computes the metrics meanwhile, then the indicator figures, and writes
-    everything (``analyze``'s files). The workers draw into ``staging``.
+    is in; ``finish`` computes the metrics, then has the indicator figures drawn, and writes the
+    metrics files and the report. The workers draw into ``staging``.
     """
 
     def __init__(self, pool: ProcessPoolExecutor, scenarios: Mapping[str, Scenario],
