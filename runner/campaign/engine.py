@@ -67,7 +67,7 @@ from ..cosim.faults import Fault
 TRACE_ENV = "AUVTF_CAMPAIGN_TRACE"
 CACHE_ENV = "AUVTF_FMU_CACHE"
 ADDRESS_RE = re.compile(r"^(tcp|tls)://[^\s/:]+(:\d+)?$|^(tcp|tls)://\[[0-9a-fA-F:]+\](:\d+)?$")
-#: How often the client looks for outcomes and for Ctrl-C (s).
+#: How often the client looks for Ctrl-C while it waits for outcomes (s); an outcome wakes it at once.
 POLL = 0.05
 
 
@@ -348,9 +348,10 @@ class Engine:
                     if ac.has_ready():                # finished before the interrupt: kept
                         take([f for f in ac.next_batch(block=False) if f.status == "finished"])
                     raise Interrupted(f"interrupted after {done[0]} of {len(by_key)} runs")
-                if not ac.has_ready():
-                    time.sleep(POLL)
-                    continue
+                with ac.thread_condition:             # notified when a future completes (as in
+                    if not ac.has_ready():            # as_completed.__next__), so no outcome waits
+                        ac.thread_condition.wait(timeout=POLL)
+                        continue
                 take(ac.next_batch(block=False))
         finally:
             if pending:
