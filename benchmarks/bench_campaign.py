@@ -24,6 +24,9 @@ this order:
   - the idle time of a worker between two of its tasks (from the batches);
 - **memory**: every worker's resident set after the tasks and its peak (``ru_maxrss``).
 
+The in-task median comes with a 95 % bootstrap interval over its pairs (``median_interval``), the
+overhead's interval is the outside part plus that: single pairs scatter by several per cent.
+
 Scaling = 2-worker throughput / 1-worker throughput. Medians over the repeats (the configurations
 interleaved: bare, 1, 2, bare, 1, 2, ...). Targets: scaling >= 1.8, overhead <= 5 %, worker memory
 <= 300 MB. The load average before and after is recorded: on this 2-core machine the numbers are
@@ -192,6 +195,17 @@ def start(workers: int, fmu_dir: Path) -> Dict[str, Any]:
     return {"engine": engine, "start_s": t1 - t0, "ship_s": time.perf_counter() - t1}
 
 
+def median_interval(values: Sequence[float], confidence: float = 0.95, draws: int = 4000,
+                    seed: int = 0) -> List[float]:
+    """Bootstrap interval of the median of ``values``: the ``confidence`` range of the medians of
+    ``draws`` resamples (with replacement). How far the paired in-task median could move with
+    other pairs of the same runs."""
+    import numpy as np
+    v = np.asarray(values, dtype=float)
+    medians = np.median(np.random.default_rng(seed).choice(v, size=(draws, v.size)), axis=1)
+    return [float(q) for q in np.quantile(medians, [(1.0 - confidence) / 2.0, (1.0 + confidence) / 2.0])]
+
+
 def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
     """The headline numbers (medians over the repeats) and whether each target is met."""
     med = statistics.median
@@ -203,6 +217,7 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
     engine_only = [(a["wall_s"] / a["tasks"] - a["task_time_s"]) / a["task_time_s"] for a in one]
     in_task = [(p["task_time_s"] - p["bare_s"]) / p["bare_s"] for p in pairs]
     overhead = [med(engine_only) + med(in_task)]
+    in_task_interval = median_interval(in_task)
     memory = [m for r in samples["repeats"] for key in ("one_worker", "two_workers") for m in r[key]["memory"]]
     rss, peak = max(m["rss_mb"] for m in memory), max(m["peak_mb"] for m in memory)
     return {
@@ -213,6 +228,8 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
         "overhead_fraction": med(overhead), "overhead_target": TARGET_OVERHEAD,
         "overhead_met": med(overhead) <= TARGET_OVERHEAD,
         "overhead_outside_task_fraction": med(engine_only), "overhead_in_task_fraction": med(in_task),
+        "overhead_in_task_interval_95": in_task_interval,
+        "overhead_interval_95": [med(engine_only) + x for x in in_task_interval],
         "gap_between_tasks_ms": 1e3 * med(a["gap_s"] for a in one + two),
         "worker_rss_mb_max": rss, "worker_peak_mb_max": peak, "memory_target_mb": TARGET_MEMORY_MB,
         "memory_met": peak <= TARGET_MEMORY_MB,
@@ -238,6 +255,8 @@ def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
              f"| per-task overhead vs bare run (outside + inside) | "
              f"{100 * s['overhead_fraction']:.1f} % | <= {100 * TARGET_OVERHEAD:.0f} % "
              f"({ok[s['overhead_met']]}) |",
+             f"| ... 95 % interval of that median (bootstrap over the pairs) | "
+             f"{100 * s['overhead_interval_95'][0]:.1f} - {100 * s['overhead_interval_95'][1]:.1f} % | |",
              f"| of it outside the task (scheduling, transfer, collection) | {100 * s['overhead_outside_task_fraction']:.1f} % | |",
              f"| of it inside the task (the same run in a worker thread vs the bare run; median of "
              f"{s['overhead_pairs']} pairs) | "

@@ -446,6 +446,29 @@ def test_campaign_bench_block_states_each_target_and_the_load():
     assert "| per-task overhead / a bare Scenario 1 run | 6.1 % | <= 5.0 % | **not met** |" in text
     assert "| worker peak memory | 120 MB | <= 300 MB | met |" in text
     assert "Load average before / after: 0.1 0.2 0.3 / 1.0 0.5 0.4" in text
+    doc["summary"]["overhead_interval_95"] = [0.0412, 0.0705]
+    assert ("| per-task overhead / a bare Scenario 1 run | 6.1 % (95 % interval 4.1 % - 7.0 %) | <= 5.0 % "
+            "| **not met** |") in campaign_bench_block(doc)
+
+
+def test_the_campaign_benchmarks_median_interval():
+    """bench_campaign.median_interval: a bootstrap interval of the median; a constant sample has
+    none, the sample's median lies inside, and four times the pairs of the same spread narrow it
+    by about sqrt(4) (the median's standard error goes as 1/sqrt(n))."""
+    import importlib.util
+
+    import numpy as np
+    spec = importlib.util.spec_from_file_location("bench_campaign", ROOT / "benchmarks" / "bench_campaign.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    assert module.median_interval([0.03] * 40) == [0.03, 0.03]
+    rng = np.random.default_rng(1)
+    small, large = rng.normal(0.03, 0.04, 50), rng.normal(0.03, 0.04, 200)
+    lo, hi = module.median_interval(small)
+    assert lo < float(np.median(small)) < hi
+    lo4, hi4 = module.median_interval(large)
+    assert 1.4 < (hi - lo) / (hi4 - lo4) < 2.9
+    assert module.median_interval(small, seed=0) == module.median_interval(small, seed=0)
 
 
 # --------------------------------------------------------------------------- the 6-DOF study

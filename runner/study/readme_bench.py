@@ -276,7 +276,9 @@ def campaign_bench_block(doc: Mapping[str, Any], source: str = "campaign.json") 
         return "met" if s.get(key) else "**not met**"
     rows = [["2 workers / 1 worker throughput", f"{s['scaling']:.2f} x", f">= {s['scaling_target']:g} x",
              verdict("scaling_met")],
-            ["per-task overhead / a bare Scenario 1 run", _percent(s["overhead_fraction"]),
+            ["per-task overhead / a bare Scenario 1 run", _percent(s["overhead_fraction"])
+             + (f" (95 % interval {_percent(s['overhead_interval_95'][0])} - {_percent(s['overhead_interval_95'][1])})"
+                if "overhead_interval_95" in s else ""),
              f"<= {_percent(s['overhead_target'])}", verdict("overhead_met")],
             ["worker peak memory", f"{s['worker_peak_mb_max']:.0f} MB", f"<= {s['memory_target_mb']:g} MB",
              verdict("memory_met")]]
