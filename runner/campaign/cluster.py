@@ -30,7 +30,8 @@ from typing import NoReturn, Optional, Sequence
 #: instead of 20 ms (the tick that detects a blocked loop), 100 ms (the memory monitor, which still
 #: pauses or spills within a second) and 500 ms (the system monitor, feeding the dashboard only).
 #: Measured with benchmarks/bench_campaign.py's pairs: a run in such a worker (with HEARTBEAT_S)
-#: takes 1-3 % longer than in a plain process, with Dask's defaults about 11 % longer.
+#: takes a few per cent longer than in a plain process (it varies between benchmark runs), with
+#: Dask's defaults about 11 % longer.
 QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.admin.system-monitor.interval": "10s",
