@@ -1,6 +1,6 @@
 """The campaign engine (issue 13): scaling over workers, per-task overhead, worker memory.
 
-    python benchmarks/bench_campaign.py [--repeat N] [--tasks N] [--pairs N] [--out FILE]
+    python benchmarks/bench_campaign.py [--repeat N] [--tasks N] [--pairs N] [--instances N] [--out FILE]
 
 For Scenario 1 with the proposed controller (8000 steps, full 800 s), each repeat measures, in
 this order:
@@ -24,8 +24,12 @@ this order:
   - the idle time of a worker between two of its tasks (from the batches);
 - **memory**: every worker's resident set after the tasks and its peak (``ru_maxrss``).
 
-The in-task median comes with a 95 % bootstrap interval over its pairs (``median_interval``), the
-overhead's interval is the outside part plus that: single pairs scatter by several per cent.
+The pairs are spread over ``--instances`` bare processes and as many 1-worker clusters, each
+cluster against another bare process from repeat to repeat: identical processes differ among
+themselves by a few per cent for their whole life (memory layout; ``instance_spread`` reports it),
+so pairs with one process of each kind measure that difference as much as the overhead. The
+in-task median comes with a 95 % bootstrap interval over its pairs (``median_interval``), the
+overhead's interval is the outside part plus that.
 
 Scaling = 2-worker throughput / 1-worker throughput. Medians over the repeats (the configurations
 interleaved: bare, 1, 2, bare, 1, 2, ...). Targets: scaling >= 1.8, overhead <= 5 %, worker memory
@@ -49,7 +53,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any, Dict, List, Sequence
+from typing import Any, Dict, List, Optional, Sequence
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -206,6 +210,21 @@ def median_interval(values: Sequence[float], confidence: float = 0.95, draws: in
     return [float(q) for q in np.quantile(medians, [(1.0 - confidence) / 2.0, (1.0 + confidence) / 2.0])]
 
 
+def instance_spread(pairs: Sequence[Dict[str, Any]], instance: str, key: str) -> Optional[float]:
+    """How much the processes of one role differ among themselves: (largest - smallest) / smallest
+    of each process's median ``key`` over its pairs (None with one process). Identical processes
+    differ by a few per cent for their whole life (memory layout), which pairs with one process
+    of each kind cannot tell from an overhead."""
+    by: Dict[Any, List[float]] = {}
+    for p in pairs:
+        if instance in p:
+            by.setdefault(p[instance], []).append(p[key])
+    if len(by) < 2:
+        return None
+    medians = [statistics.median(v) for v in by.values()]
+    return (max(medians) - min(medians)) / min(medians)
+
+
 def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
     """The headline numbers (medians over the repeats) and whether each target is met."""
     med = statistics.median
@@ -218,6 +237,8 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
     in_task = [(p["task_time_s"] - p["bare_s"]) / p["bare_s"] for p in pairs]
     overhead = [med(engine_only) + med(in_task)]
     in_task_interval = median_interval(in_task)
+    spreads = {role: instance_spread(pairs, f"{role}_instance", key)
+               for role, key in (("bare", "bare_s"), ("worker", "task_time_s"))}
     memory = [m for r in samples["repeats"] for key in ("one_worker", "two_workers") for m in r[key]["memory"]]
     rss, peak = max(m["rss_mb"] for m in memory), max(m["peak_mb"] for m in memory)
     return {
@@ -229,6 +250,8 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
         "overhead_met": med(overhead) <= TARGET_OVERHEAD,
         "overhead_outside_task_fraction": med(engine_only), "overhead_in_task_fraction": med(in_task),
         "overhead_in_task_interval_95": in_task_interval,
+        "instances": samples.get("instances", 1),
+        "bare_instance_spread": spreads["bare"], "worker_instance_spread": spreads["worker"],
         "overhead_interval_95": [med(engine_only) + x for x in in_task_interval],
         "gap_between_tasks_ms": 1e3 * med(a["gap_s"] for a in one + two),
         "worker_rss_mb_max": rss, "worker_peak_mb_max": peak, "memory_target_mb": TARGET_MEMORY_MB,
@@ -238,6 +261,10 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
         "repeats": len(samples["repeats"]), "tasks_per_worker": samples["tasks_per_worker"],
         "overhead_pairs": len(pairs),
     }
+
+
+def _pct(x: Optional[float]) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f} %"
 
 
 def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
@@ -257,6 +284,8 @@ def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
              f"({ok[s['overhead_met']]}) |",
              f"| ... 95 % interval of that median (bootstrap over the pairs) | "
              f"{100 * s['overhead_interval_95'][0]:.1f} - {100 * s['overhead_interval_95'][1]:.1f} % | |",
+             f"| identical processes among themselves ({s['instances']} of each; spread of their medians): "
+             f"bare / worker | {_pct(s['bare_instance_spread'])} / {_pct(s['worker_instance_spread'])} | |",
              f"| of it outside the task (scheduling, transfer, collection) | {100 * s['overhead_outside_task_fraction']:.1f} % | |",
              f"| of it inside the task (the same run in a worker thread vs the bare run; median of "
              f"{s['overhead_pairs']} pairs) | "
@@ -268,22 +297,37 @@ def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def measure(repeat: int, tasks: int, fmu_dir: Path, pairs: int = 8) -> Dict[str, Any]:
+def instance_pairs(engines: Sequence[Engine], servers: Sequence[BareServer], n: int, r: int) -> List[Dict[str, Any]]:
+    """``n`` pairs for repeat ``r``, spread over every 1-worker cluster, each against another bare
+    process from repeat to repeat; each record names its two processes."""
+    records: List[Dict[str, Any]] = []
+    for k, engine in enumerate(engines):
+        j = (k + r) % len(servers)
+        count = n // len(engines) + (1 if k < n % len(engines) else 0)
+        for record in paired(engine, servers[j], count, f"p-{r}-{k}"):
+            records.append({**record, "worker_instance": k, "bare_instance": j})
+    return records
+
+
+def measure(repeat: int, tasks: int, fmu_dir: Path, pairs: int = 8, instances: int = 3) -> Dict[str, Any]:
     samples: Dict[str, Any] = {"load_before": [round(x, 2) for x in os.getloadavg()], "repeats": [],
-                               "tasks_per_worker": tasks}
+                               "tasks_per_worker": tasks, "instances": instances}
     one, two = start(1, fmu_dir), start(2, fmu_dir)
     samples["start"], samples["ship"] = two["start_s"], two["ship_s"]
-    server = BareServer(fmu_dir)
+    engines = [one["engine"]] + [start(1, fmu_dir)["engine"] for _ in range(instances - 1)]
+    servers = [BareServer(fmu_dir) for _ in range(instances)]
     try:
         for r in range(repeat):
             print(f"repeat {r + 1}/{repeat}: bare, 1 worker, 2 workers, {pairs} pairs ...", file=sys.stderr, flush=True)
             samples["repeats"].append({"bare_s": bare_runs(fmu_dir, 3),
                                        "one_worker": engine_batch(one["engine"], tasks, f"1-{r}"),
                                        "two_workers": engine_batch(two["engine"], 2 * tasks, f"2-{r}"),
-                                       "pairs": paired(one["engine"], server, pairs, f"p-{r}")})
+                                       "pairs": instance_pairs(engines, servers, pairs, r)})
     finally:
-        server.close()
-        one["engine"].close()
+        for server in servers:
+            server.close()
+        for engine in engines:
+            engine.close()
         two["engine"].close()
     samples["load_after"] = [round(x, 2) for x in os.getloadavg()]
     return samples
@@ -294,11 +338,13 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--repeat", type=int, default=3, help="repeats (default 3)")
     ap.add_argument("--tasks", type=int, default=12, help="tasks per worker and repeat (default 12)")
     ap.add_argument("--pairs", type=int, default=8, help="overhead pairs per repeat (default 8)")
+    ap.add_argument("--instances", type=int, default=3,
+                    help="bare processes and 1-worker clusters the pairs are spread over (default 3)")
     ap.add_argument("--out", default=str(RESULTS / "campaign.json"), help="the JSON (default benchmarks/results/campaign.json)")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench_campaign_") as tmp:
         build_fmu.build_all(out_dir=Path(tmp), log=None)
-        samples = measure(args.repeat, args.tasks, Path(tmp), args.pairs)
+        samples = measure(args.repeat, args.tasks, Path(tmp), args.pairs, args.instances)
     machine = {"created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                "cpu": f"{os.cpu_count()} CPUs, {platform.processor() or platform.machine()}",
                "python": platform.python_version(), "dask": md.version("dask"), "distributed": md.version("distributed")}

@@ -446,6 +446,9 @@ def test_campaign_bench_block_states_each_target_and_the_load():
     assert "| per-task overhead / a bare Scenario 1 run | 6.1 % | <= 5.0 % | **not met** |" in text
     assert "| worker peak memory | 120 MB | <= 300 MB | met |" in text
     assert "Load average before / after: 0.1 0.2 0.3 / 1.0 0.5 0.4" in text
+    doc["summary"].update(instances=3, bare_instance_spread=0.026, worker_instance_spread=0.031)
+    assert ("spread over 3 bare processes and 3 1-worker clusters: identical processes alone differ among "
+            "themselves by up to 2.6 % (bare) and 3.1 % (workers)") in campaign_bench_block(doc)
     doc["summary"]["overhead_interval_95"] = [0.0412, 0.0705]
     assert ("| per-task overhead / a bare Scenario 1 run | 6.1 % (95 % interval 4.1 % - 7.0 %) | <= 5.0 % "
             "| **not met** |") in campaign_bench_block(doc)
@@ -469,6 +472,9 @@ def test_the_campaign_benchmarks_median_interval():
     lo4, hi4 = module.median_interval(large)
     assert 1.4 < (hi - lo) / (hi4 - lo4) < 2.9
     assert module.median_interval(small, seed=0) == module.median_interval(small, seed=0)
+    pairs = [{"bare_instance": k % 2, "bare_s": 0.2 + 0.01 * (k % 2) + 1e-4 * k} for k in range(8)]
+    assert abs(module.instance_spread(pairs, "bare_instance", "bare_s") - (0.2104 - 0.2003) / 0.2003) < 1e-12
+    assert module.instance_spread(pairs[:1], "bare_instance", "bare_s") is None
 
 
 # --------------------------------------------------------------------------- the 6-DOF study

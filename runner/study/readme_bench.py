@@ -292,6 +292,11 @@ def campaign_bench_block(doc: Mapping[str, Any], source: str = "campaign.json") 
                  f" transfer, collection) plus {_percent(s['overhead_in_task_fraction'])} inside it (the same run in"
                  f" a worker thread beside Dask's event loop, median of {s.get('overhead_pairs', 'n/a')} pairs with"
                  " a bare run).")
+    if s.get("bare_instance_spread") is not None:
+        split += (f" The pairs are spread over {s['instances']} bare processes and {s['instances']} 1-worker"
+                  f" clusters: identical processes alone differ among themselves by up to"
+                  f" {_percent(s['bare_instance_spread'])} (bare) and {_percent(s['worker_instance_spread'])}"
+                  " (workers), for their whole life.")
     return _block(["measure", "measured", "target", ""], rows,
                   [f"`python benchmarks/bench_campaign.py`, medians of {s.get('repeats', 'n/a')} repeats.{split}{load}"])
 
