@@ -15,7 +15,7 @@ import math
 import os
 import secrets
 from pathlib import Path
-from typing import Dict, List, Mapping, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -152,20 +152,34 @@ def _time_axis(ax, cols: Columns) -> None:
 
 # --------------------------------------------------------------------------- figures
 
+def _time_panels(runs: Runs, figsize: Tuple[float, float], ylabels: Sequence[str],
+                 series: Callable[[int, str, Columns], np.ndarray],
+                 extra: Optional[Callable[[int, Any], None]] = None, legend_columns: int = 3) -> Tuple[Figure, Any]:
+    """A figure of panels stacked over a shared time axis, one per ``ylabels`` entry: in panel i
+    every controller's ``series(i, controller, columns)``, then ``extra(i, ax)`` if given, the
+    setpoint changes and the time axis; the legend of the first panel above them all."""
+    fig = _figure(figsize)
+    axes = fig.subplots(len(ylabels), 1, sharex=True)
+    changes = _setpoint_changes(runs)
+    first = next(iter(runs.values()))
+    for i, (ax, ylabel) in enumerate(zip(axes, ylabels)):
+        for ctrl, cols in runs.items():
+            _line(ax, cols, series(i, ctrl, cols), ctrl)
+        if extra is not None:
+            extra(i, ax)
+        ax.set_ylabel(ylabel)
+        _mark_changes(ax, changes)
+        _time_axis(ax, first)
+    axes[-1].set_xlabel("time (s)")
+    _figure_legend(fig, axes[0], legend_columns)
+    return fig, axes
+
+
 def plot_attitude_error_components(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     """Fig. 3/10: components of e = vee(log(R_d^T R)) vs time, one panel each, all controllers."""
-    fig = _figure((10.0, 7.0))
-    axes = fig.subplots(3, 1, sharex=True)
-    changes = _setpoint_changes(runs)
     errors = {ctrl: M.attitude_error_vector(cols) for ctrl, cols in runs.items()}
-    for i, (ax, comp) in enumerate(zip(axes, "xyz")):
-        for ctrl, cols in runs.items():
-            _line(ax, cols, errors[ctrl][:, i], ctrl)
-        ax.set_ylabel(f"$e_{comp}$ (rad)")
-        _mark_changes(ax, changes)
-        _time_axis(ax, next(iter(runs.values())))
-    axes[-1].set_xlabel("time (s)")
-    _figure_legend(fig, axes[0], 3)
+    fig, _ = _time_panels(runs, (10.0, 7.0), [f"$e_{comp}$ (rad)" for comp in "xyz"],
+                          lambda i, ctrl, cols: errors[ctrl][:, i])
     fig.suptitle(_title(scenario, r"attitude error components $e = \mathrm{vee}(\log(R_d^\top R))$"))
     _margins(fig, top=0.92, hspace=0.13)
     return save_png(fig, path)
@@ -332,21 +346,15 @@ def desired_quaternion(theta_d: np.ndarray, psi_d: np.ndarray) -> np.ndarray:
 
 def plot_quaternion(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     """Fig. 8/15: attitude quaternion q0..q3 vs time, all controllers, with the desired one dashed."""
-    fig = _figure((10.0, 7.5))
-    axes = fig.subplots(4, 1, sharex=True)
     first = next(iter(runs.values()))
     qd = desired_quaternion(first["runner.theta_d"], first["runner.psi_d"])
-    changes = _setpoint_changes(runs)
-    for i, ax in enumerate(axes):
-        for ctrl, cols in runs.items():
-            _line(ax, cols, np.asarray(cols[f"plant.q{i}"]), ctrl)
+
+    def desired(i: int, ax: Any) -> None:
         t, y = decimate(first["time"], qd[:, i])
         ax.plot(t, y, color="k", ls="--", lw=0.9, label="desired")
-        ax.set_ylabel(f"$q_{i}$ (1)")
-        _mark_changes(ax, changes)
-        _time_axis(ax, first)
-    axes[-1].set_xlabel("time (s)")
-    _figure_legend(fig, axes[0], 4)
+
+    fig, _ = _time_panels(runs, (10.0, 7.5), [f"$q_{i}$ (1)" for i in range(4)],
+                          lambda i, ctrl, cols: np.asarray(cols[f"plant.q{i}"]), desired, legend_columns=4)
     fig.suptitle(_title(scenario, "attitude quaternion (scalar first, $q_0 \\geq 0$)"))
     _margins(fig, top=0.88, left=1.02, hspace=0.19)
     return save_png(fig, path)
@@ -389,18 +397,9 @@ def plot_roll(runs: Runs, path: PathLike, scenario: str = "") -> Path:
     phi is the plant's ZYX Euler angle: near theta = +-90 deg (Scenario 1's vertical dive) it is
     not defined by the attitude alone (only phi -+ psi is), so read it with the rate below.
     """
-    fig = _figure((10.0, 6.5))
-    axes = fig.subplots(2, 1, sharex=True)
-    changes = _setpoint_changes(runs)
-    for ax, column, ylabel in zip(axes, ("plant.phi", "plant.omega_x"),
-                                  (r"roll angle $\phi$ (deg)", r"roll rate $\omega_x$ (deg/s)")):
-        for ctrl, cols in runs.items():
-            _line(ax, cols, np.degrees(np.asarray(cols[column], dtype=np.float64)), ctrl)
-        ax.set_ylabel(ylabel)
-        _mark_changes(ax, changes)
-        _time_axis(ax, next(iter(runs.values())))
-    axes[-1].set_xlabel("time (s)")
-    _figure_legend(fig, axes[0], 3)
+    columns = ("plant.phi", "plant.omega_x")
+    fig, _ = _time_panels(runs, (10.0, 6.5), (r"roll angle $\phi$ (deg)", r"roll rate $\omega_x$ (deg/s)"),
+                          lambda i, ctrl, cols: np.degrees(np.asarray(cols[columns[i]], dtype=np.float64)))
     fig.suptitle(_title(scenario, r"roll: Euler angle $\phi$ and body rate $\omega_x$ of the plant"))
     _margins(fig, top=0.84, hspace=0.1)
     return save_png(fig, path)
