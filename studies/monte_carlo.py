@@ -22,12 +22,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Sequence
 
-ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT / "fmu_src", ROOT):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
-
-from common import git_commit  # noqa: E402
+from common import ROOT, git_commit  # first: it puts fmu_src and the repository on sys.path
 from runner.campaign.report import wilson  # noqa: E402
 from runner.campaign.store import read_parquet  # noqa: E402
 

@@ -37,15 +37,11 @@ import sys
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Sequence
 
-ROOT = Path(__file__).resolve().parents[1]
-for _p in (ROOT / "fmu_src", ROOT):
-    if str(_p) not in sys.path:
-        sys.path.insert(0, str(_p))
+from common import git_commit  # first: it puts fmu_src and the repository on sys.path
 
 import numpy as np  # noqa: E402
 
 from auvtf.registry import CONTROLLERS  # noqa: E402
-from common import git_commit  # noqa: E402
 from runner.common.errors import SimulationError  # noqa: E402
 from runner.common.files import write_files  # noqa: E402
 from runner.cosim import master, scenarios  # noqa: E402
