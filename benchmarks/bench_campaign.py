@@ -31,8 +31,10 @@ so pairs with one process of each kind measure that difference as much as the ov
 in-task median comes with a 95 % bootstrap interval over its pairs (``median_interval``), the
 overhead's interval is the outside part plus that.
 
-Scaling = 2-worker throughput / 1-worker throughput. Medians over the repeats (the configurations
-interleaved: bare, 1, 2, bare, 1, 2, ...). Targets: scaling >= 1.8, overhead <= 5 %, worker memory
+Scaling = 2-worker throughput / 1-worker throughput. The machine's own ceiling for it, in every
+repeat (with ``--instances`` >= 2): two bare processes, each run alone and then both at once
+(``machine_ceiling``; two runs at once each take longer than alone on this host). Medians over the
+repeats (the configurations interleaved: bare, 1, 2, pairs, ceiling, bare, 1, 2, ...). Targets: scaling >= 1.8, overhead <= 5 %, worker memory
 <= 300 MB. The load average before and after is recorded: on this 2-core machine the numbers are
 only meaningful with the load below ~1.5 (another job's CPU use takes directly from the second
 worker). Writes ``benchmarks/results/campaign.json`` (structure: ``summary`` and ``samples``, see
@@ -119,10 +121,16 @@ class BareServer:
         if self.proc.stdout.readline().strip() != "ready":
             raise RuntimeError("the bare-run process did not start")
 
-    def run(self) -> float:
+    def start(self) -> None:
         self.proc.stdin.write("run\n")
         self.proc.stdin.flush()
+
+    def result(self) -> float:
         return float(self.proc.stdout.readline())
+
+    def run(self) -> float:
+        self.start()
+        return self.result()
 
     def close(self) -> None:
         self.proc.stdin.close()
@@ -147,6 +155,22 @@ def paired(engine: Engine, server: BareServer, n: int, tag: str) -> List[Dict[st
             record["task_time_s"] = outcomes[0]["task_time"]
         pairs.append(record)
     return pairs
+
+
+def machine_ceiling(a: BareServer, b: BareServer, rounds: int) -> Dict[str, Any]:
+    """What this machine itself allows two workers: ``rounds`` times, a bare run in ``a`` alone,
+    one in ``b`` alone, then one in each at once. Two runs at once take longer each than alone
+    (the two CPUs share caches, memory and the host); ``ceiling`` = 2 x mean alone / mean at once
+    is the throughput two plain processes reach over one, the bound of any engine's scaling."""
+    alone: List[float] = []
+    together: List[float] = []
+    for _ in range(rounds):
+        alone += [a.run(), b.run()]
+        a.start()
+        b.start()
+        together += [a.result(), b.result()]
+    return {"alone_s": alone, "together_s": together,
+            "ceiling": 2.0 * statistics.fmean(alone) / statistics.fmean(together)}
 
 
 def bare_runs(fmu_dir: Path, n: int) -> List[float]:
@@ -232,6 +256,7 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
     one = [r["one_worker"] for r in samples["repeats"]]
     two = [r["two_workers"] for r in samples["repeats"]]
     scaling = [b["throughput_runs_per_s"] / a["throughput_runs_per_s"] for a, b in zip(one, two)]
+    ceilings = [r["ceiling"]["ceiling"] for r in samples["repeats"] if "ceiling" in r]
     pairs = [p for r in samples["repeats"] for p in r["pairs"]]
     engine_only = [(a["wall_s"] / a["tasks"] - a["task_time_s"]) / a["task_time_s"] for a in one]
     in_task = [(p["task_time_s"] - p["bare_s"]) / p["bare_s"] for p in pairs]
@@ -246,6 +271,9 @@ def summary_of(samples: Dict[str, Any]) -> Dict[str, Any]:
         "throughput_1_worker_runs_per_s": med(a["throughput_runs_per_s"] for a in one),
         "throughput_2_workers_runs_per_s": med(b["throughput_runs_per_s"] for b in two),
         "scaling": med(scaling), "scaling_target": TARGET_SCALING, "scaling_met": med(scaling) >= TARGET_SCALING,
+        "machine_ceiling": med(ceilings) if ceilings else None,
+        "scaling_of_ceiling": (med([s / c for s, c in zip(scaling, ceilings)])
+                               if len(ceilings) == len(scaling) else None),
         "overhead_fraction": med(overhead), "overhead_target": TARGET_OVERHEAD,
         "overhead_met": med(overhead) <= TARGET_OVERHEAD,
         "overhead_outside_task_fraction": med(engine_only), "overhead_in_task_fraction": med(in_task),
@@ -267,6 +295,10 @@ def _pct(x: Optional[float]) -> str:
     return "n/a" if x is None else f"{100 * x:.1f} %"
 
 
+def _times(x: Optional[float]) -> str:
+    return "n/a" if x is None else f"{x:.2f} x"
+
+
 def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
     s = summary
     ok = {True: "met", False: "NOT met"}
@@ -279,6 +311,8 @@ def report(summary: Dict[str, Any], machine: Dict[str, Any]) -> str:
              f"| throughput, 1 worker | {s['throughput_1_worker_runs_per_s']:.3f} runs/s | |",
              f"| throughput, 2 workers | {s['throughput_2_workers_runs_per_s']:.3f} runs/s | |",
              f"| scaling 2 vs 1 worker | {s['scaling']:.2f} x | >= {TARGET_SCALING} ({ok[s['scaling_met']]}) |",
+             f"| the machine's ceiling: 2 plain processes at once vs 1 | {_times(s['machine_ceiling'])} | |",
+             f"| ... the scaling as a fraction of that ceiling (per repeat) | {_pct(s['scaling_of_ceiling'])} | |",
              f"| per-task overhead vs bare run (outside + inside) | "
              f"{100 * s['overhead_fraction']:.1f} % | <= {100 * TARGET_OVERHEAD:.0f} % "
              f"({ok[s['overhead_met']]}) |",
@@ -322,7 +356,10 @@ def measure(repeat: int, tasks: int, fmu_dir: Path, pairs: int = 8, instances: i
             samples["repeats"].append({"bare_s": bare_runs(fmu_dir, 3),
                                        "one_worker": engine_batch(one["engine"], tasks, f"1-{r}"),
                                        "two_workers": engine_batch(two["engine"], 2 * tasks, f"2-{r}"),
-                                       "pairs": instance_pairs(engines, servers, pairs, r)})
+                                       "pairs": instance_pairs(engines, servers, pairs, r),
+                                       **({"ceiling": machine_ceiling(servers[r % instances],
+                                                                      servers[(r + 1) % instances], 3)}
+                                          if instances > 1 else {})})
     finally:
         for server in servers:
             server.close()

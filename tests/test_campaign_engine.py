@@ -165,15 +165,19 @@ def test_the_default_cluster_listens_on_loopback_only_and_gets_the_fmus_as_bytes
     assert outcomes[0]["metrics"] == _in_process_metrics(run)
 
 
-def test_the_default_cluster_keeps_its_workers_event_loops_quiet():
-    """What a task shares its worker's GIL with (runner.campaign.cluster): no profiler, the loop's
-    diagnostics at 1 s / 10 s, and a heartbeat every HEARTBEAT_S (Dask: every 0.5 s) once the
-    scheduler's first reply has set it."""
+def test_the_default_cluster_keeps_its_workers_event_loops_quiet(monkeypatch):
+    """What a task shares its worker with (runner.campaign.cluster): no profiler, the loop's
+    diagnostics at 1 s / 10 s, a heartbeat every HEARTBEAT_S (Dask: every 0.5 s) once the
+    scheduler's first reply has set it, and glibc's malloc without Dask's MALLOC_TRIM_THRESHOLD_
+    (which has every run page-fault its result arrays anew)."""
     def _worker_settings(dask_worker) -> dict:      # local: shipped by value, not by module name
+        import os
         pcs = dask_worker.periodic_callbacks
         return {"profile": "profile" in pcs or "profile-cycle" in pcs,
+                "malloc_trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
                 **{name: pcs[name].callback_time for name in ("heartbeat", "tick", "monitor", "memory_monitor")}}
 
+    monkeypatch.delenv("MALLOC_TRIM_THRESHOLD_", raising=False)      # a user's own setting is theirs
     with Engine.local(1) as engine:
         deadline = time.monotonic() + 20.0
         while True:
@@ -181,8 +185,8 @@ def test_the_default_cluster_keeps_its_workers_event_loops_quiet():
             if settings["heartbeat"] == 1000 * HEARTBEAT_S or time.monotonic() > deadline:
                 break
             time.sleep(0.2)
-    assert settings == {"profile": False, "heartbeat": 1000 * HEARTBEAT_S, "tick": 1000, "monitor": 10000,
-                        "memory_monitor": 1000}
+    assert settings == {"profile": False, "malloc_trim": None, "heartbeat": 1000 * HEARTBEAT_S, "tick": 1000,
+                        "monitor": 10000, "memory_monitor": 1000}
 
 
 def test_slow_heartbeats_replaces_the_schedulers_interval_once(monkeypatch):

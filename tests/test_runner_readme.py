@@ -452,6 +452,47 @@ def test_campaign_bench_block_states_each_target_and_the_load():
     doc["summary"]["overhead_interval_95"] = [0.0412, 0.0705]
     assert ("| per-task overhead / a bare Scenario 1 run | 6.1 % (95 % interval 4.1 % - 7.0 %) | <= 5.0 % "
             "| **not met** |") in campaign_bench_block(doc)
+    assert "ceiling" not in campaign_bench_block(doc)
+    doc["summary"].update(machine_ceiling=1.874, scaling_of_ceiling=0.9818)
+    assert ("| ... this machine's ceiling: 2 plain processes at once / 1 | 1.87 x (the scaling is 98.2 % of it) |"
+            in campaign_bench_block(doc))
+
+
+def test_the_machine_ceiling_of_the_campaign_benchmark():
+    """bench_campaign.machine_ceiling: 2 x (mean time alone) / (mean time of two at once), from
+    each server's own times, the two at once started before either is read."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("bench_campaign", ROOT / "benchmarks" / "bench_campaign.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+
+    class Server:                                   # a bare server's protocol, with given times
+        def __init__(self, log, name, alone, together):
+            self.log, self.name, self.alone, self.together, self.busy = log, name, alone, together, False
+
+        def start(self):
+            self.log.append(f"start {self.name}")
+            self.busy = True
+
+        def result(self):
+            self.log.append(f"result {self.name}")
+            return self.alone if not self.both() else self.together
+
+        def both(self):
+            return all(s.busy for s in SERVERS)
+
+        def run(self):
+            self.start()
+            value = self.result()
+            self.busy = False
+            return value
+
+    log = []
+    SERVERS = [Server(log, "a", 0.20, 0.25), Server(log, "b", 0.22, 0.26)]
+    out = module.machine_ceiling(*SERVERS, rounds=1)
+    assert log == ["start a", "result a", "start b", "result b", "start a", "start b", "result a", "result b"]
+    assert out["alone_s"] == [0.20, 0.22] and out["together_s"] == [0.25, 0.26]
+    assert abs(out["ceiling"] - 2 * 0.21 / 0.255) < 1e-12
 
 
 def test_the_campaign_benchmarks_median_interval():

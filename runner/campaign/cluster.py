@@ -29,13 +29,18 @@ from typing import NoReturn, Optional, Sequence
 #: the running task's stack every 10 ms), and the event loop's periodic diagnostics at 1 s and 10 s
 #: instead of 20 ms (the tick that detects a blocked loop), 100 ms (the memory monitor, which still
 #: pauses or spills within a second) and 500 ms (the system monitor, feeding the dashboard only).
-#: Measured with benchmarks/bench_campaign.py's pairs: a run in such a worker (with HEARTBEAT_S)
-#: takes a few per cent longer than in a plain process (it varies between benchmark runs), with
-#: Dask's defaults about 11 % longer.
+#: And no ``MALLOC_TRIM_THRESHOLD_=65536``, which Dask's nanny puts into its workers' environment
+#: to return freed memory to the system at once: glibc then also stops raising its mmap threshold,
+#: so every run maps, page-faults and unmaps its result arrays anew (about 1,800 page faults per
+#: Scenario 1 run instead of 330; the run about 4 % slower). A worker's peak stays at ~86 MB.
+#: Measured with benchmarks/bench_campaign.py's pairs: with Dask's defaults a run in a worker took
+#: about 11 % longer than in a plain process; with these settings (and HEARTBEAT_S) a few per cent,
+#: of the order of how much identical processes differ among themselves (the README's table).
 QUIET_WORKERS = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.tick.interval": "1s",
                  "distributed.admin.system-monitor.interval": "10s",
-                 "distributed.worker.memory.monitor-interval": "1s"}
+                 "distributed.worker.memory.monitor-interval": "1s",
+                 "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
 
 
 #: Seconds between a worker's heartbeats to the local cluster's scheduler (Dask: 0.5 s up to 10

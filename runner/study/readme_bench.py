@@ -275,13 +275,17 @@ def campaign_bench_block(doc: Mapping[str, Any], source: str = "campaign.json") 
     def verdict(key: str) -> str:
         return "met" if s.get(key) else "**not met**"
     rows = [["2 workers / 1 worker throughput", f"{s['scaling']:.2f} x", f">= {s['scaling_target']:g} x",
-             verdict("scaling_met")],
-            ["per-task overhead / a bare Scenario 1 run", _percent(s["overhead_fraction"])
-             + (f" (95 % interval {_percent(s['overhead_interval_95'][0])} - {_percent(s['overhead_interval_95'][1])})"
-                if "overhead_interval_95" in s else ""),
-             f"<= {_percent(s['overhead_target'])}", verdict("overhead_met")],
-            ["worker peak memory", f"{s['worker_peak_mb_max']:.0f} MB", f"<= {s['memory_target_mb']:g} MB",
-             verdict("memory_met")]]
+             verdict("scaling_met")]]
+    if s.get("machine_ceiling") is not None:
+        rows.append(["... this machine's ceiling: 2 plain processes at once / 1",
+                     f"{s['machine_ceiling']:.2f} x (the scaling is {_percent(s['scaling_of_ceiling'])} of it)",
+                     "", ""])
+    rows += [["per-task overhead / a bare Scenario 1 run", _percent(s["overhead_fraction"])
+              + (f" (95 % interval {_percent(s['overhead_interval_95'][0])} - "
+                 f"{_percent(s['overhead_interval_95'][1])})" if "overhead_interval_95" in s else ""),
+              f"<= {_percent(s['overhead_target'])}", verdict("overhead_met")],
+             ["worker peak memory", f"{s['worker_peak_mb_max']:.0f} MB", f"<= {s['memory_target_mb']:g} MB",
+              verdict("memory_met")]]
     before, after_load = s.get("load_average_before"), s.get("load_average_after")
     load = ("" if before is None else
             f" Load average before / after: {_loads(before)} / {_loads(after_load)} (2 CPUs);"
