@@ -284,18 +284,27 @@ def test_write_is_atomic(tmp_path, monkeypatch):
     results.write_csv(path, names, np.array([[0.0, 1.0], [0.1, 2.0]]))
     before = path.read_bytes()
 
-    real = results.write_csv_rows
+    from runner.common import files
 
-    def crash_midway(f, names_, rows):
-        def some_rows():
-            for k, row in enumerate(rows):
-                if k == 500:
-                    f.flush()
-                    raise OSError("disk full (simulated)")
-                yield row
-        real(f, names_, some_rows())
+    class HalfWritten:                          # the disk fills up halfway through the file
+        def __init__(self, f):
+            self.f = f
 
-    monkeypatch.setattr(results, "write_csv_rows", crash_midway)
+        def write(self, data):
+            self.f.write(data[: len(data) // 2])
+            self.f.flush()
+            raise OSError("disk full (simulated)")
+
+        def __getattr__(self, name):
+            return getattr(self.f, name)
+
+    real_init = files.AtomicFile.__init__
+
+    def crash_midway(self, path, binary=False):
+        real_init(self, path, binary)
+        self.file = HalfWritten(self.file)
+
+    monkeypatch.setattr(files.AtomicFile, "__init__", crash_midway)
     big = np.column_stack([np.arange(1000) * 0.1, np.arange(1000.0)])
     with pytest.raises(OSError, match="simulated"):
         results.write_csv(path, names, big)

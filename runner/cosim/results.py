@@ -2,8 +2,9 @@
 
 CSV: a header line with the column names (``time`` first, then ``plant.*``, ``controller.*``,
 ``runner.*``, the order of ``auvtf.closed_loop.column_names``), then one line per communication
-point; values are written with ``repr`` (shortest text that reads back to the identical double),
-so a write/read round trip is exact.
+point; values are written as ``repr`` spells them (shortest text that reads back to the identical
+double; ``runner.common.float_csv`` writes a whole table so, fast), so a write/read round trip is
+exact.
 
 JSON beside it: the scenario (as a dict, angles in rad as in ``auvtf.scenario.Scenario``), the
 parameters the FMUs actually used (read back after initialization) and the overrides that were
@@ -36,7 +37,7 @@ from typing import IO, Any, Callable, Dict, Iterable, List, Optional, Sequence, 
 
 import numpy as np
 
-from ..common import interrupt
+from ..common import float_csv, interrupt
 from ..common.errors import Interrupted, ResultFileError
 from ..common.files import write_files
 from . import faults as _faults
@@ -99,17 +100,23 @@ def metadata(result: RunResult, csv_name: str) -> Dict[str, Any]:
 
 def write_csv_rows(f: IO[str], names: Sequence[str], rows: Iterable[Sequence[float]]) -> None:
     """Write the result CSV's text to the open file ``f``: the header ``names``, then one line per
-    row, each value as its ``repr`` (reads back to the identical double). The writer of
-    ``write_csv`` and ``write_result``; another engine's ``write_result`` (libcosim) uses it with
-    ``write_files`` to write the same format."""
+    row, each value as its ``repr`` (reads back to the identical double). For rows that arrive
+    one by one (libcosim's ``write_result`` uses it with ``write_files``); a whole table is
+    written faster, to the same bytes, by ``csv_bytes``."""
     f.write(",".join(names) + "\n")
     for row in rows:
-        f.write(",".join(map(repr, row)) + "\n")
+        f.write(float_csv.repr_line(row))
+
+
+def csv_bytes(names: Sequence[str], data: np.ndarray) -> bytes:
+    """The result CSV of the table ``data`` (one column per name): exactly what
+    ``write_csv_rows`` writes, through ``runner.common.float_csv`` (about 3x faster)."""
+    return (",".join(names) + "\n").encode() + float_csv.csv_rows(data)
 
 
 def write_csv(path: Path | str, names: Sequence[str], data: np.ndarray) -> None:
     """Write one CSV atomically (``names`` header, then the rows of ``data``)."""
-    write_files({Path(path): lambda f: write_csv_rows(f, names, data.tolist())})
+    write_files({Path(path): csv_bytes(names, data)})
 
 
 def write_result(result: RunResult, out_dir: Path | str,
@@ -125,7 +132,7 @@ def write_result(result: RunResult, out_dir: Path | str,
     meta = metadata(result, csv_path.name)
     text = json.dumps(meta, indent=2, allow_nan=False) + "\n"
     write_files({
-        csv_path: lambda f: write_csv_rows(f, result.names, result.data.tolist()),
+        csv_path: csv_bytes(result.names, result.data),
         json_path: lambda f: f.write(text),
     }, before_commit)
     if not partial:
