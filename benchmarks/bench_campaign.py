@@ -34,8 +34,8 @@ overhead's interval is the outside part plus that.
 Scaling = 2-worker throughput / 1-worker throughput. The machine's own ceiling for it, in every
 repeat (with ``--instances`` >= 2): two bare processes, each run alone and then both at once
 (``machine_ceiling``; two runs at once each take longer than alone on this host). Medians over the
-repeats (the configurations interleaved: bare, 1, 2, pairs, ceiling, bare, 1, 2, ...). Targets: scaling >= 1.8, overhead <= 5 %, worker memory
-<= 300 MB. The load average before and after is recorded: on this 2-core machine the numbers are
+repeats (the configurations interleaved: bare, 1, 2, pairs, ceiling, bare, 1, 2, ...). Targets:
+scaling >= 1.8, overhead <= 5 %, worker memory <= 300 MB. The load average before and after is recorded: on this 2-core machine the numbers are
 only meaningful with the load below ~1.5 (another job's CPU use takes directly from the second
 worker). Writes ``benchmarks/results/campaign.json`` (structure: ``summary`` and ``samples``, see
 ``summary_of``) and prints a short markdown report. The FMUs are built by this script into a

@@ -51,13 +51,15 @@ def test_values_at_the_notation_edges_are_spelled_as_repr():
     assert b"0.0000" not in float_csv.csv_rows(np.array([[1.5e-05, -2e-05]]), fast=True)
 
 
-def test_the_probe_agrees_and_a_table_in_any_shape_matches(monkeypatch):
+def test_the_probe_agrees_and_a_table_in_any_shape_matches():
     probe = np.array(float_csv.PROBE)
     assert float_csv.orjson_agrees()
     for table in (probe[None, :], probe[:, None], probe[:36].reshape(6, 6), np.zeros((0, 3))):
         assert float_csv.csv_rows(table) == _truth(table)
     with pytest.raises(ValueError, match="2-D"):
         float_csv.csv_rows(probe)
+    whole = np.arange(6).reshape(3, 2)                          # an integer table is written as floats
+    assert float_csv.csv_rows(whole) == float_csv.csv_rows(whole, fast=False) == b"0.0,1.0\n2.0,3.0\n4.0,5.0\n"
 
 
 def test_non_finite_values_take_repr_and_are_spelled_nan_and_inf():

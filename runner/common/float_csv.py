@@ -78,9 +78,10 @@ def orjson_agrees() -> bool:
 
 
 def csv_rows(data: np.ndarray, fast: Optional[bool] = None) -> bytes:
-    """The rows of the 2-D float table ``data`` as CSV lines (UTF-8), byte for byte
+    """The rows of the 2-D table ``data``, as float64, as CSV lines (UTF-8), byte for byte
     ``repr_rows(data.tolist())``. Default: orjson when it agrees and every value is finite;
     ``fast=False`` takes ``repr`` itself, ``fast=True`` orjson (for tests: NaN becomes null)."""
+    data = np.asarray(data, dtype=np.float64)
     if data.ndim != 2:
         raise ValueError(f"a CSV table is 2-D, not of shape {data.shape}")
     if data.shape[0] == 0 or data.shape[1] == 0:
