@@ -4,9 +4,10 @@
 parallel worker processes (one per core) and writes each run's CSV/JSON. The same workers
 compute the actuator floors (``runner.study.floor_cache``) and draw a scenario's figures as soon
 as its runs are in (``Analysis``); the parent computes the metrics and writes ``report.md``. A
-single progress line on stderr counts the simulated steps of all runs together. Besides the study it runs every controller under the
-Jacobi couplings (``COUPLINGS``) and through the fault scenario ``FAULT_SCENARIO`` (Gauss-Seidel;
-only the recovery of its runs enters metrics.json and the report, ``fault_recoveries``).
+single progress line on stderr counts the simulated steps of all runs together. Besides the
+study it runs every controller under the Jacobi couplings (``COUPLINGS``) and through the fault
+scenario ``FAULT_SCENARIO`` (Gauss-Seidel; only the recovery of its runs enters metrics.json and
+the report, ``fault_recoveries``).
 
 Workers are separate processes because pythonfmu FMUs run inside the host's interpreter (one
 GIL): processes are the only way to use both cores. The parent loads no FMU before forking.
